@@ -1,0 +1,64 @@
+"""Shared fixtures. Tests run serially and under ``mpiexec -n 2`` (scripts/pytest_mpi.py)."""
+
+import gc
+import shutil
+import tempfile
+from pathlib import Path
+
+import dolfinx_solver  # noqa: F401  (MPI ahead of the compiled bindings)
+import pytest
+from hypothesis import settings
+from mpi4py import MPI
+
+from dolfinx_preform.geometry import CheckerboardSpec, write_checkerboard_msh
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def _collective_cleanup():
+    """PETSc destructors are collective: collect garbage and sync ranks after each test."""
+    yield
+    gc.collect()
+    MPI.COMM_WORLD.barrier()
+
+
+@pytest.fixture
+def comm():
+    return MPI.COMM_WORLD
+
+
+@pytest.fixture
+def shared_tmp():
+    """A temporary directory made by rank 0 and shared by all ranks."""
+    comm = MPI.COMM_WORLD
+    path = tempfile.mkdtemp(prefix="preform-test-") if comm.rank == 0 else None
+    path = Path(comm.bcast(path, root=0))
+    yield path
+    comm.barrier()
+    if comm.rank == 0:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def serial_only():
+    return pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="runs serially only")
+
+
+@pytest.fixture
+def msh_file(shared_tmp):
+    """Write a checkerboard .msh on rank 0 and return its path on every rank."""
+
+    def make(length=4.0, width=2.0, cell=0.5, fiber_angle=45.0, name="preform.msh"):
+        path = shared_tmp / name
+        write_checkerboard_msh(
+            CheckerboardSpec(length, width, cell, fiber_angle), path, comm=MPI.COMM_WORLD
+        )
+        MPI.COMM_WORLD.barrier()
+        return path
+
+    return make
+
+
+# Same examples on every rank and every run; no example database written into the tree.
+settings.register_profile("preform", derandomize=True, database=None, deadline=None)
+settings.load_profile("preform")
