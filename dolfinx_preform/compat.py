@@ -1,0 +1,63 @@
+"""DOLFINx-version differences, and nothing else.
+
+Every call whose signature differs between the DOLFINx releases the product supports
+lives here (BRIEF §5): 0.11 from PyPI (``dolfinx-solver-real``) now, Debian trixie's 0.9
+with the Docker issue. Importing this module imports DOLFINx (``dolfinx_solver`` first,
+where it is installed, so that MPI is initialised ahead of the compiled bindings).
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+with contextlib.suppress(ImportError):  # the PyPI wheel; Debian's dolfinx has no such module
+    import dolfinx_solver  # noqa: F401
+
+import basix.ufl
+import dolfinx
+import dolfinx.mesh
+import numpy as np
+import ufl
+
+__all__ = [
+    "DOLFINX_VERSION",
+    "coordinate_element",
+    "create_mesh",
+    "geometry_dofmap",
+    "gmsh_cell_permutation",
+]
+
+DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
+
+_GMSH_CELLS = {1: ("interval", 2), 3: ("quadrilateral", 4)}
+
+
+def coordinate_element(gmsh_type: int, gdim: int = 3) -> ufl.Mesh:
+    """The P1 UFL coordinate domain of a gmsh element type (1 line, 3 quad) in ``gdim``."""
+    cell, _ = _GMSH_CELLS[gmsh_type]
+    return ufl.Mesh(basix.ufl.element("Lagrange", cell, 1, shape=(gdim,), dtype=np.float64))
+
+
+def gmsh_cell_permutation(gmsh_type: int) -> list[int]:
+    """``p`` such that ``cell_dolfinx[i] = cell_gmsh[p[i]]``."""
+    try:
+        from dolfinx.io import gmsh as gmshio  # 0.10 and later
+    except ImportError:  # 0.9
+        from dolfinx.io import gmshio
+
+    cell, n = _GMSH_CELLS[gmsh_type]
+    return list(gmshio.cell_perm_array(dolfinx.mesh.to_type(cell), n))
+
+
+def create_mesh(comm, cells: np.ndarray, x: np.ndarray, domain: ufl.Mesh, partitioner=None):
+    """``dolfinx.mesh.create_mesh`` (argument order changed after 0.9)."""
+    if DOLFINX_VERSION >= (0, 10):
+        return dolfinx.mesh.create_mesh(comm, cells, domain, x, partitioner=partitioner)
+    return dolfinx.mesh.create_mesh(comm, cells, x, domain, partitioner=partitioner)
+
+
+def geometry_dofmap(mesh) -> np.ndarray:
+    """(num_cells, nodes_per_cell) geometry dofmap (``dofmaps[0]`` from 0.10 on)."""
+    if DOLFINX_VERSION >= (0, 10):
+        return mesh.geometry.dofmaps[0]
+    return mesh.geometry.dofmap

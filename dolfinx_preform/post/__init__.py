@@ -1,0 +1,4 @@
+"""Post-processing: fiber angle, pictures.
+
+``fiber_angle`` imports DOLFINx; ``plot`` does not.
+"""

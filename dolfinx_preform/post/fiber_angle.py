@@ -1,0 +1,73 @@
+"""Fiber angle at the tow crossings, as a DG0 field on the membrane.
+
+In the checkerboard every crossing shell carries both tows as its diagonals, so the
+current angle between the two crossing tow segments is the angle between the current
+diagonals of the quad, x₁₁ − x₀₀ and x₁₀ − x₀₁ in reference coordinates. For the bilinear
+map x(ξ, η) both are exact in terms of the current tangents at the cell centre,
+t_ξ = ∂x/∂ξ, t_η = ∂x/∂η (ξ = η = ½):
+
+    d₊ = t_ξ + t_η,    d₋ = t_ξ − t_η,    t = (I + ∇u) J₀,
+
+with J₀ the reference Jacobian (3 × 2 on the 2D-in-3D mesh; ∇u J₀ = ∂u/∂ξ because
+J₀⁺ J₀ = I). Each diagonal is oriented so that it points along +x in the undeformed
+preform (``sign(d·e_x)`` at u = 0), which makes the value the *full* fiber angle between
+the tows measured across the load axis: 90° in an undeformed ±45° fabric, decreasing as
+a bias-extension specimen scissors. The half fiber angle (tow to load axis) is half of
+it. Degrees. Cells that carry no tow get NaN (no crossing there).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import ufl
+
+from .. import (
+    compat,  # noqa: F401
+    tags,
+)
+
+import dolfinx.fem as fem  # isort: skip
+
+__all__ = ["fiber_angle_expression", "fiber_angle_field"]
+
+
+def fiber_angle_expression(mesh, u=None):
+    """UFL expression of the full angle (degrees) between the two quad diagonals."""
+    J0 = ufl.Jacobian(mesh)
+    Jc = J0 if u is None else J0 + ufl.grad(u) * J0
+    e0, e1 = (
+        ufl.as_vector([J0[i, 0] for i in range(3)]),
+        ufl.as_vector([J0[i, 1] for i in range(3)]),
+    )
+    t0, t1 = (
+        ufl.as_vector([Jc[i, 0] for i in range(3)]),
+        ufl.as_vector([Jc[i, 1] for i in range(3)]),
+    )
+    s_plus = ufl.sign((e0 + e1)[0])
+    s_minus = ufl.sign((e0 - e1)[0])
+    d_plus, d_minus = s_plus * (t0 + t1), s_minus * (t0 - t1)
+    c = ufl.dot(d_plus, d_minus) / ufl.sqrt(ufl.dot(d_plus, d_plus) * ufl.dot(d_minus, d_minus))
+    # Clamp round-off outside [-1, 1] before acos.
+    c = ufl.max_value(ufl.min_value(c, 1.0), -1.0)
+    return ufl.acos(c) * 180.0 / np.pi
+
+
+def fiber_angle_field(preform, u=None, out: fem.Function | None = None) -> fem.Function:
+    """DG0 field of the full fiber angle (deg) at each crossing; NaN on plain shells.
+
+    Args:
+        preform: a :class:`~dolfinx_preform.mesh.PreformMesh`.
+        u: membrane displacement (P1 vector, in); ``None`` for the undeformed preform.
+        out: a DG0 function to fill (re-used across load steps), else a new one.
+    """
+    mesh = preform.membrane
+    if out is None:
+        out = fem.Function(fem.functionspace(mesh, ("DG", 0)), name="fiber_angle")
+    expr = fem.Expression(
+        fiber_angle_expression(mesh, u), out.function_space.element.interpolation_points
+    )
+    out.interpolate(expr)
+    plain = preform.membrane_cells.find(tags.PLAIN_SHELL)
+    out.x.array[out.function_space.dofmap.list[plain].ravel()] = np.nan
+    out.x.scatter_forward()
+    return out
