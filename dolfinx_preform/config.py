@@ -1,0 +1,888 @@
+"""Case files: the schema of a run, its validation, ``--set`` overrides and TOML output.
+
+A case is a TOML document with one table per section (``[mesh]``, ``[tows]``, ``[medium]``,
+``[loading]``, ``[solver]``, ``[output]``) and a top-level ``case`` name. The schema is a set
+of frozen pydantic models that forbid unknown keys; the defaults are the thesis'
+bias-extension test (BRIEF §3-4). Units: inch, lbf, s, psi; angles in degrees.
+
+Every validation failure becomes *one* :class:`~dolfinx_preform.exceptions.InputError`
+whose ``field`` is the dotted path of the bad value (``loading.max_elongation``,
+``loading.output_levels[2]``, ``mesh.cel`` for an unknown key) and whose message states the
+value and the allowed range in one line, e.g.::
+
+    loading.max_elongation: 1.5 must be in (0, 1] (fraction of the specimen length)
+    mesh.cel: unknown key; allowed keys: cell, fiber_angle, length, width
+
+That holds for a case read by :func:`load_case` and for a model built directly
+(``LoadingConfig(max_elongation=1.5)``). Numbers are checked strictly: a TOML string
+``"0.3"`` or a boolean is not a number, ``30.0`` is not an integer; an integer is a valid
+real number. NaN and infinities are refused everywhere.
+
+Resolution order of :func:`load_case`: the model defaults, then the TOML file, then each
+``--set key=value`` in order; the result is validated once at the end.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from fractions import Fraction
+from pathlib import Path
+from typing import Annotated, Any, ClassVar, Literal, get_args, get_origin
+
+import annotated_types
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .exceptions import InputError
+from .geometry.checkerboard import CheckerboardSpec
+from .materials.reference import ParameterError, TransitionMediumParameters, box_log_strains
+
+__all__ = [
+    "CASES",
+    "BiasExtensionCase",
+    "LoadingConfig",
+    "MediumConfig",
+    "MeshConfig",
+    "OutputConfig",
+    "SolverConfig",
+    "TowConfig",
+    "case_to_dict",
+    "case_to_toml",
+    "load_case",
+    "parse_set",
+    "read_toml",
+]
+
+
+# --- error rendering -------------------------------------------------------------------
+
+
+#: Attribute of an InputError raised by a model built directly: its path inside that model.
+#: A section nested in a case is validated by the section's own ``__init__`` (pydantic calls
+#: an overridden ``__init__`` for nested models), so the case's renderer meets that error
+#: and joins its own location with these parts rather than with the section's name.
+_PARTS = "_config_parts"
+
+
+def _dotted(parts: Sequence) -> str:
+    out = ""
+    for p in parts:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        else:
+            out += f".{p}" if out else str(p)
+    return out
+
+
+def _show(value: object) -> str:
+    """A value as the user wrote it (TOML spelling where there is one), on one line."""
+    try:
+        return _toml_value(value)
+    except TypeError:
+        return repr(value)
+
+
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
+def _bounds(annotation: object, metadata: Sequence) -> str:
+    """The range text ("> 0", "in (0, 1]", ">= 1") of a field's pydantic constraints."""
+    lo = hi = None
+    lo_open = hi_open = True
+    items = list(metadata)
+    if get_origin(annotation) is Annotated:
+        items += [m for m in annotation.__metadata__]
+    for m in list(items):
+        items += list(getattr(m, "metadata", []) or [])
+    for m in items:
+        if isinstance(m, annotated_types.Gt):
+            lo, lo_open = m.gt, True
+        elif isinstance(m, annotated_types.Ge):
+            lo, lo_open = m.ge, False
+        elif isinstance(m, annotated_types.Lt):
+            hi, hi_open = m.lt, True
+        elif isinstance(m, annotated_types.Le):
+            hi, hi_open = m.le, False
+    if lo is not None and hi is not None:
+        return f"in {'(' if lo_open else '['}{_num(lo)}, {_num(hi)}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {_num(lo)}"
+    if hi is not None:
+        return f"{'<' if hi_open else '<='} {_num(hi)}"
+    return ""
+
+
+def _item_annotation(annotation: object) -> object:
+    """The annotation of the items of a tuple field, or of the non-None arm of an Optional."""
+    for arg in get_args(annotation):
+        if arg is not type(None) and arg is not Ellipsis:
+            return arg
+    return annotation
+
+
+def _walk(cls: type[BaseModel], loc: Sequence) -> tuple[type[BaseModel] | None, Any, bool]:
+    """(model holding the last named key, its FieldInfo or None, whether loc ends in an item)."""
+    model: type[BaseModel] | None = cls
+    info = None
+    item = False
+    for part in loc:
+        if model is not None and isinstance(part, str):
+            if part not in model.model_fields:
+                return model, None, False
+            info = model.model_fields[part]
+            ann = info.annotation
+            if isinstance(ann, type) and issubclass(ann, BaseModel):
+                model = ann
+                info = None
+            else:
+                model = None
+        else:
+            item = True
+    return model, info, item
+
+
+def _allowed(model: type[BaseModel]) -> str:
+    return ", ".join(sorted(model.model_fields))
+
+
+_TYPE_WORDS = {
+    "float_type": ("is not a number", "a finite real number"),
+    "float_parsing": ("is not a number", "a finite real number"),
+    "int_type": ("is not an integer", "an integer"),
+    "int_from_float": ("is not an integer", "an integer"),
+    "int_parsing": ("is not an integer", "an integer"),
+    "bool_type": ("is not a boolean", "true or false"),
+    "bool_parsing": ("is not a boolean", "true or false"),
+    "string_type": ("is not a string", "a string"),
+    "tuple_type": ("is not a list", "a list of numbers"),
+    "list_type": ("is not a list", "a list of numbers"),
+    "dict_type": ("is not a table", "a table"),
+}
+_RANGE_TYPES = {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}
+
+
+def _render(cls: type[BaseModel], error: Mapping[str, Any]) -> tuple[str, str, tuple]:
+    """(dotted field, one-line message, loc parts) of one pydantic error of model ``cls``."""
+    loc = tuple(error.get("loc", ()))
+    kind = error.get("type", "")
+    value = error.get("input")
+    exc = (error.get("ctx") or {}).get("error")
+    if isinstance(exc, InputError):
+        parts = loc + tuple(getattr(exc, _PARTS, (exc.field,)))
+        parts = tuple(p for p in parts if p != "")
+        return _dotted(parts), exc.message, parts
+    if kind == "extra_forbidden":
+        holder, _, _ = _walk(cls, loc[:-1])
+        keys = _allowed(holder) if holder is not None else ""
+        return _dotted(loc), f"unknown key; allowed keys: {keys}", loc
+    holder, info, item = _walk(cls, loc)
+    if kind in ("model_type", "model_attributes_type", "dataclass_type") and holder is not None:
+        return (
+            _dotted(loc),
+            f"{_show(value)} is not a table: must be a table with keys {_allowed(holder)}",
+            loc,
+        )
+    note, rule = "", ""
+    if info is not None:
+        note = info.description or ""
+        ann = _item_annotation(info.annotation) if item else info.annotation
+        rule = _bounds(ann, [] if item else info.metadata)
+        if not item and not rule and get_origin(info.annotation) is not None:
+            rule = _bounds(_item_annotation(info.annotation), [])
+    tail = f" ({note})" if note else ""
+    shown = _show(value)
+    if kind in _TYPE_WORDS:
+        what, must = _TYPE_WORDS[kind]
+        rule_text = f" {rule}" if rule and kind.startswith(("float", "int")) else ""
+        return _dotted(loc), f"{shown} {what}: must be {must}{rule_text}{tail}", loc
+    if kind == "finite_number":
+        rule_text = f" {rule}" if rule else ""
+        return _dotted(loc), f"{shown} must be a finite real number{rule_text}{tail}", loc
+    if kind in _RANGE_TYPES:
+        return _dotted(loc), f"{shown} must be {rule}{tail}", loc
+    if kind == "literal_error":
+        expected = (error.get("ctx") or {}).get("expected", "")
+        return _dotted(loc), f"{shown} is not allowed: must be {expected}{tail}", loc
+    if kind == "missing":
+        return _dotted(loc), f"missing: required{tail}", loc
+    return _dotted(loc), f"{shown}: {error.get('msg', kind)}{tail}", loc
+
+
+def _input_error(cls: type[_Model], e: ValidationError) -> InputError:
+    """The first error of ``e`` as one InputError; a section prefixes its name."""
+    _, message, parts = _render(cls, e.errors(include_url=False)[0])
+    error = InputError(_dotted((cls._section, *parts) if cls._section else parts), message)
+    setattr(error, _PARTS, parts)
+    return error
+
+
+# --- the schema ------------------------------------------------------------------------
+
+
+class _Model(BaseModel):
+    """Frozen, no unknown keys, no NaN/inf; a validation failure is one InputError."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    #: Name of the section in a case ("" for a whole case): prefixes the dotted paths of
+    #: the errors of a model built directly.
+    _section: ClassVar[str] = ""
+
+    def __init__(self, /, **data: Any) -> None:
+        __tracebackhide__ = True
+        try:
+            super().__init__(**data)
+        except ValidationError as e:
+            raise _input_error(type(self), e) from None
+
+    @classmethod
+    def model_validate(cls, obj: Any, **kwargs: Any):
+        """pydantic's ``model_validate``, raising one InputError."""
+        __tracebackhide__ = True
+        try:
+            return super().model_validate(obj, **kwargs)
+        except ValidationError as e:
+            raise _input_error(cls, e) from None
+
+    def _unused(self) -> set[str]:
+        """Fields whose value plays no part (left out of the TOML and dict forms)."""
+        return set()
+
+
+def _real(default: float, description: str, **bounds: float) -> Any:
+    """A strictly typed real field (an int is accepted and stored as a float)."""
+    return Field(default, strict=True, description=description, **bounds)
+
+
+def _integer(default: int, description: str, **bounds: int) -> Any:
+    return Field(default, strict=True, description=description, **bounds)
+
+
+def _flag(default: bool, description: str) -> Any:
+    return Field(default, strict=True, description=description)
+
+
+class MeshConfig(_Model):
+    """The checkerboard specimen (BRIEF §2, §4): 16 × 8 in, cell 1/6 in, ±45°.
+
+    The cell must divide the length and ``cell · tan(fiber_angle)`` must divide the width
+    (checked by :class:`~dolfinx_preform.geometry.CheckerboardSpec`, reported as
+    ``mesh.cell``).
+    """
+
+    _section: ClassVar[str] = "mesh"
+
+    length: float = _real(16.0, "specimen length L along the load axis, in", gt=0)
+    width: float = _real(8.0, "specimen width W across the load axis, in", gt=0)
+    cell: float = _real(1 / 6, "cell length hx along the load axis, in", gt=0)
+    fiber_angle: float = _real(
+        45.0, "initial half fiber angle between a tow and the load axis, deg", gt=0, lt=90
+    )
+
+    @model_validator(mode="after")
+    def _divides(self) -> MeshConfig:
+        self.spec()  # raises InputError("cell", ...): the renderer prefixes "mesh."
+        return self
+
+    def spec(self) -> CheckerboardSpec:
+        """The checkerboard parameters (nx, ny, hx, hy...)."""
+        return CheckerboardSpec(self.length, self.width, self.cell, self.fiber_angle)
+
+
+class TowConfig(_Model):
+    """Tows as 2-node trusses: S-2 glass, thesis Table 1.
+
+    The thesis gives only the tow thickness (0.016 in) and width (0.21 in), not the shape
+    of the cross-section: the area is assumed elliptical by default, π/4 · w · t =
+    2.639e-3 in² (``section = "ellipse"``); ``"rectangle"`` gives w · t = 3.36e-3 in².
+    """
+
+    _section: ClassVar[str] = "tows"
+
+    E: float = _real(10.0e6, "tow Young's modulus (fiber modulus, thesis Table 1), psi", gt=0)
+    width: float = _real(0.21, "tow width, in", gt=0)
+    thickness: float = _real(0.016, "tow thickness, in", gt=0)
+    section: Literal["ellipse", "rectangle"] = Field(
+        "ellipse", description="cross-section shape assumed for the tow area"
+    )
+
+    @property
+    def area(self) -> float:
+        """Cross-section area (in²): π/4 · w · t for an ellipse, w · t for a rectangle."""
+        if self.section == "ellipse":
+            return math.pi / 4.0 * self.width * self.thickness
+        return self.width * self.thickness
+
+
+_MEDIUM_NAMES = ("E1", "E2", "E3", "nu1", "nu2", "nu3", "G", "capa", "thickness")
+
+
+class MediumConfig(_Model):
+    """The transition medium (thesis §2.5 and Appendix A), see
+    :class:`~dolfinx_preform.materials.TransitionMediumParameters`.
+
+    The ranges are those of the reference parameters (moduli > 0, ν in (-1, 0.5),
+    eps_stage3 < eps_stage2 < 0, capa in (0, 1], thickness > 0) and are checked by them.
+
+    The thresholds may be given instead as jamming half angles (deg, between a tow and the
+    load axis): ``stage2_half_angle`` sets ``eps_stage2``, ``stage3_half_angle`` sets
+    ``eps_stage3``, as the log box strain ``ln(sin θ / sin θ0)`` from the initial half angle
+    θ0 = ``mesh.fiber_angle`` (so :meth:`parameters` takes θ0; a case passes its own, see
+    :meth:`BiasExtensionCase.medium_parameters`). Giving an angle together with its eps is a
+    bad input.
+    """
+
+    _section: ClassVar[str] = "medium"
+
+    E1: float = _real(10.0, "stage-1 modulus (pre-jamming), psi, > 0")
+    E2: float = _real(20.0, "stage-2 modulus (between the jamming angles), psi, > 0")
+    E3: float = _real(190.0, "stage-3 modulus (post-jamming), psi, > 0")
+    nu1: float = _real(0.1, "stage-1 Poisson ratio (not given by the thesis), in (-1, 0.5)")
+    nu2: float = _real(0.1, "stage-2 Poisson ratio, in (-1, 0.5)")
+    nu3: float = _real(0.3, "stage-3 Poisson ratio, in (-1, 0.5)")
+    G: float = _real(60.0, "shear modulus of every stage, psi, > 0")
+    eps_stage2: float = _real(-0.45, "accumulated transverse strain where stage 2 starts, < 0")
+    eps_stage3: float = _real(
+        -0.80, "accumulated transverse strain below which stage 3 starts, < eps_stage2"
+    )
+    capa: float = _real(1.0, "LS-DYNA shear factor, in (0, 1]")
+    thickness: float = _real(0.016, "shell thickness (= tow thickness), in, > 0")
+    stage2_half_angle: Annotated[float, Field(strict=True, gt=0, lt=90)] | None = Field(
+        None, description="initial jamming half angle, deg; sets eps_stage2"
+    )
+    stage3_half_angle: Annotated[float, Field(strict=True, gt=0, lt=90)] | None = Field(
+        None, description="final jamming half angle, deg; sets eps_stage3"
+    )
+
+    @model_validator(mode="after")
+    def _consistent(self) -> MediumConfig:
+        for n in ("2", "3"):
+            if getattr(self, f"stage{n}_half_angle") is not None and (
+                f"eps_stage{n}" in self.model_fields_set
+            ):
+                raise InputError(
+                    f"eps_stage{n}",
+                    f"{_show(getattr(self, f'eps_stage{n}'))} given together with "
+                    f"stage{n}_half_angle = {_show(getattr(self, f'stage{n}_half_angle'))} deg: "
+                    f"give one of them (the angle sets eps_stage{n})",
+                )
+        t2, t3 = self.stage2_half_angle, self.stage3_half_angle
+        if t2 is not None and t3 is not None and not t3 < t2:
+            raise InputError(
+                "stage3_half_angle",
+                f"{_show(t3)} must be in (0, stage2_half_angle = {_show(t2)}) deg "
+                "(final jamming comes at a smaller half angle)",
+            )
+        if t2 is None and t3 is None:
+            self._build(45.0)  # θ0 plays no part
+        else:  # the thresholds depend on θ0: checked by the case; the rest here
+            self._build(None)
+        return self
+
+    def _others(self) -> dict[str, float]:
+        return {name: getattr(self, name) for name in _MEDIUM_NAMES}
+
+    def _build(self, initial_half_angle: float | None) -> TransitionMediumParameters:
+        """Parameters; errors name the field relative to the section."""
+        try:
+            if initial_half_angle is None:
+                return TransitionMediumParameters(**self._others())
+            return self._with_thresholds(initial_half_angle)
+        except ParameterError as e:
+            raise InputError(e.field, _reference_message(e)) from None
+
+    def _with_thresholds(self, t0: float) -> TransitionMediumParameters:
+        t2, t3 = self.stage2_half_angle, self.stage3_half_angle
+        for name, t in (("stage2_half_angle", t2), ("stage3_half_angle", t3)):
+            if t is not None and not 0.0 < t < t0:
+                raise InputError(
+                    name,
+                    f"{_show(t)} must be in (0, mesh.fiber_angle = {_num(t0)}) deg "
+                    "(jamming closes the fiber angle)",
+                )
+        if t2 is not None and t3 is not None:
+            return TransitionMediumParameters.from_jamming_angles(t2, t3, t0, **self._others())
+        e2, e3 = self.eps_stage2, self.eps_stage3
+        if t2 is not None:
+            e2 = float(box_log_strains(t2, t0)[1])
+        if t3 is not None:
+            e3 = float(box_log_strains(t3, t0)[1])
+        try:
+            return TransitionMediumParameters(eps_stage2=e2, eps_stage3=e3, **self._others())
+        except ParameterError as e:
+            source = ""
+            if e.field in ("eps_stage2", "eps_stage3") and t2 is not None:
+                source = f" (eps_stage2 from stage2_half_angle = {_show(t2)} deg)"
+            elif e.field in ("eps_stage2", "eps_stage3") and t3 is not None:
+                source = f" (eps_stage3 from stage3_half_angle = {_show(t3)} deg)"
+            raise InputError(e.field, _reference_message(e) + source) from None
+
+    def parameters(self, initial_half_angle: float = 45.0) -> TransitionMediumParameters:
+        """The law's parameters; thresholds from the angles, if given, relative to θ0 (deg).
+
+        Raises InputError naming ``medium.<field>``.
+        """
+        try:
+            return self._build(initial_half_angle)
+        except InputError as e:
+            raise InputError(f"medium.{e.field}", e.message) from None
+
+    def _unused(self) -> set[str]:
+        return {
+            f"eps_stage{n}" for n in ("2", "3") if getattr(self, f"stage{n}_half_angle") is not None
+        }
+
+
+def _reference_message(e: ParameterError) -> str:
+    """``transition_medium.E2 = -3 psi: must be > 0`` -> ``-3 psi must be > 0``."""
+    prefix = f"transition_medium.{e.field} = "
+    if e.message.startswith(prefix):
+        return e.message[len(prefix) :].replace(": must", " must", 1)
+    return e.message
+
+
+_Level = Annotated[float, Field(strict=True, gt=0)]
+
+
+class LoadingConfig(_Model):
+    """Displacement-controlled loading, all in fractions of the specimen length L.
+
+    The run goes to ``max_elongation`` (the thesis' checkerboard run stopped at 25 %), hits
+    every output level exactly, and adapts its step between ``min_step`` and ``max_step``
+    from ``initial_step``: 0 < min_step <= initial_step <= max_step <= max_elongation.
+    """
+
+    _section: ClassVar[str] = "loading"
+
+    max_elongation: float = _real(0.25, "fraction of the specimen length", gt=0, le=1)
+    output_levels: tuple[_Level, ...] = Field(
+        (0.10, 0.15, 0.20, 0.25, 0.30),
+        description="elongations where fields are written, fractions of the specimen length, "
+        "strictly increasing, <= max_elongation (by default the thesis' 10, 15, 20, 25 and "
+        "30 %, those up to max_elongation)",
+    )
+    initial_step: float = _real(0.005, "first load step, fraction of the specimen length", gt=0)
+    min_step: float = _real(
+        1e-4, "smallest load step before the run gives up, fraction of the specimen length", gt=0
+    )
+    max_step: float = _real(0.02, "largest load step, fraction of the specimen length", gt=0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> LoadingConfig:
+        top = self.max_elongation
+        # Defaults the user did not set follow max_elongation: the default output levels
+        # above it are dropped, the default steps are clamped to it.
+        given = self.model_fields_set
+        if "output_levels" not in given:
+            object.__setattr__(
+                self, "output_levels", tuple(x for x in self.output_levels if x <= top)
+            )
+        for name in ("max_step", "initial_step"):
+            if name not in given:
+                object.__setattr__(self, name, min(getattr(self, name), top))
+        if "min_step" not in given:
+            object.__setattr__(self, "min_step", min(self.min_step, self.initial_step))
+        levels = self.output_levels
+        for i in range(1, len(levels)):
+            if not levels[i] > levels[i - 1]:
+                raise InputError(
+                    f"output_levels[{i}]",
+                    f"{_show(levels[i])} must be > output_levels[{i - 1}] = "
+                    f"{_show(levels[i - 1])} (levels strictly increasing)",
+                )
+        if levels and levels[-1] > top:
+            i = next(i for i, x in enumerate(levels) if x > top)
+            if self._blame("output_levels", "max_elongation") == "max_elongation":
+                raise InputError(
+                    "max_elongation",
+                    f"{_show(top)} must be in [output_levels[-1] = {_show(levels[-1])}, 1] "
+                    "(fraction of the specimen length; lower loading.output_levels too)",
+                )
+            raise InputError(
+                f"output_levels[{i}]",
+                f"{_show(levels[i])} must be in (0, max_elongation = {_show(top)}] (fraction of "
+                "the specimen length; lower it or raise loading.max_elongation)",
+            )
+        for first, second in (
+            ("max_step", "max_elongation"),
+            ("initial_step", "max_step"),
+            ("min_step", "initial_step"),
+        ):
+            if not getattr(self, first) <= getattr(self, second):
+                name = self._blame(first, second)
+                raise InputError(
+                    name,
+                    f"{_show(getattr(self, name))} must be {self._step_range(name)} "
+                    "(0 < min_step <= initial_step <= max_step <= max_elongation)",
+                )
+        return self
+
+    def _step_range(self, name: str) -> str:
+        i, m, M, top = (
+            _show(self.initial_step),
+            _show(self.min_step),
+            _show(self.max_step),
+            _show(self.max_elongation),
+        )
+        return {
+            "min_step": f"in (0, initial_step = {i}]",
+            "initial_step": f"in [min_step = {m}, max_step = {M}]",
+            "max_step": f"in [initial_step = {i}, max_elongation = {top}]",
+            "max_elongation": f"in [max_step = {M}, 1]",
+        }[name]
+
+    def _blame(self, first: str, second: str) -> str:
+        """The field of an out-of-order pair to report: ``second`` if the user set only
+        that one, else ``first``."""
+        given = self.model_fields_set
+        return second if second in given and first not in given else first
+
+    def levels(self) -> list[float]:
+        """The sorted output levels, ``max_elongation`` included (fractions of L)."""
+        return sorted({*self.output_levels, self.max_elongation})
+
+
+PetscValue = str | int | float | bool
+_PETSC_NAME = re.compile(r"[A-Za-z0-9_]+")
+
+
+class SolverConfig(_Model):
+    """Newton (PETSc SNES) and the adaptive load stepping.
+
+    A step that converges within ``easy_iterations`` iterations grows the next step by
+    ``growth``; a step that fails (no convergence in ``max_iterations``, or a shell
+    quadrature point whose Jacobian ratio det J / det J0 drops below ``min_qp_jacobian``)
+    is retried with the step times ``cutback``. ``petsc_options`` (names without the
+    leading "-") are merged over the solver's defaults.
+    """
+
+    _section: ClassVar[str] = "solver"
+
+    max_iterations: int = _integer(30, "Newton iterations per load step", ge=1)
+    rtol: float = _real(1e-9, "relative residual tolerance", gt=0, lt=1)
+    atol: float = _real(1e-9, "absolute residual tolerance, lbf", gt=0)
+    mip: bool = _flag(True, "mixed-integration-point tow tangent")
+    min_qp_jacobian: float = _real(
+        0.01, "smallest ratio det J / det J0 at a shell quadrature point", gt=0, lt=1
+    )
+    growth: float = _real(1.5, "step growth factor after an easy step", gt=1)
+    cutback: float = _real(0.5, "step factor after a failed step", gt=0, lt=1)
+    easy_iterations: int = _integer(
+        5, "a step converged within this many iterations grows the next one", ge=1
+    )
+    petsc_options: dict[str, PetscValue] = Field(
+        default_factory=dict, description="extra PETSc options, merged over the defaults"
+    )
+
+    @field_validator("petsc_options", mode="before")
+    @classmethod
+    def _petsc(cls, v: Any) -> Any:
+        if not isinstance(v, Mapping):
+            raise InputError(
+                "", f"{_show(v)} is not a table: must be a table of PETSc option = value"
+            )
+        for key, value in v.items():
+            if not isinstance(key, str) or not _PETSC_NAME.fullmatch(key):
+                raise InputError(
+                    "",
+                    f"{_show(key)} is not a PETSc option name: must be letters, digits and "
+                    "underscores, without the leading '-' (e.g. ksp_type)",
+                )
+            if isinstance(value, float) and not math.isfinite(value):
+                raise InputError(key, f"{_show(value)} must be a finite real number")
+            if not isinstance(value, PetscValue):
+                raise InputError(
+                    key, f"{_show(value)} must be a string, an integer, a real number or a boolean"
+                )
+        return dict(v)
+
+
+class OutputConfig(_Model):
+    """What a run writes besides history.csv and summary.json."""
+
+    _section: ClassVar[str] = "output"
+
+    fields: bool = _flag(True, "write displacement and state fields")
+    plots: bool = _flag(True, "draw the plots at the end of the run")
+    field_format: Literal["vtx", "xdmf"] = Field(
+        "vtx", description="file format of the fields: ADIOS2 VTX (.bp) or XDMF"
+    )
+    every: int = _integer(
+        1, "write fields every N converged steps, plus at every output level", ge=1
+    )
+
+
+class BiasExtensionCase(_Model):
+    """The bias-extension (uniaxial) test of the thesis (§3.2, §3.4; BRIEF §4)."""
+
+    case: Literal["bias-extension"] = "bias-extension"
+    mesh: MeshConfig = Field(default_factory=MeshConfig)
+    tows: TowConfig = Field(default_factory=TowConfig)
+    medium: MediumConfig = Field(default_factory=MediumConfig)
+    loading: LoadingConfig = Field(default_factory=LoadingConfig)
+    solver: SolverConfig = Field(default_factory=SolverConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
+
+    @model_validator(mode="after")
+    def _thresholds(self) -> BiasExtensionCase:
+        self.medium_parameters()  # angles against θ0 = mesh.fiber_angle
+        return self
+
+    def medium_parameters(self) -> TransitionMediumParameters:
+        """The transition medium's parameters, thresholds relative to ``mesh.fiber_angle``."""
+        return self.medium.parameters(self.mesh.fiber_angle)
+
+
+#: Case name -> model. A case is a model with a ``case`` literal field and sections.
+CASES: dict[str, type[_Model]] = {"bias-extension": BiasExtensionCase}
+
+
+# --- reading, --set, writing -------------------------------------------------------------
+
+
+def read_toml(path: str | os.PathLike) -> dict[str, Any]:
+    """A TOML file as a dict; any failure is an InputError whose field is the file name."""
+    name = os.fspath(path)
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except IsADirectoryError:
+        raise InputError(name, "is a directory: must be a TOML case file") from None
+    except FileNotFoundError:
+        raise InputError(name, "no such file: must be an existing TOML case file") from None
+    except OSError as e:
+        raise InputError(
+            name, f"cannot read it ({e.strerror or e}): must be a readable TOML case file"
+        ) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(
+            name, f"byte {e.start} is not UTF-8: must be a UTF-8 TOML case file"
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        detail = " ".join(str(e).split())
+        raise InputError(name, f"TOML syntax error: {detail}") from None
+
+
+def parse_set(item: str) -> tuple[list[str], object]:
+    """``"loading.max_elongation=0.3"`` -> ``(["loading", "max_elongation"], 0.3)``.
+
+    The value is read as a TOML value (``0.3``, ``30``, ``true``, ``[0.1, 0.2]``,
+    ``"text"``); a fraction ``a/b`` becomes a float (``mesh.cell=1/6``, as on the command
+    line); anything else is the bare string (``output.field_format=xdmf``).
+    """
+    if not isinstance(item, str) or "=" not in item:
+        raise InputError("--set", f"{item!r} must be KEY=VALUE, e.g. loading.max_elongation=0.3")
+    key, text = item.split("=", 1)
+    keys = [k.strip() for k in key.split(".")]
+    if not all(keys):
+        raise InputError(
+            "--set", f"{item!r}: the key {key.strip()!r} must be dotted names, e.g. mesh.cell"
+        )
+    return keys, _set_value(text.strip())
+
+
+def _set_value(text: str) -> object:
+    try:
+        doc = tomllib.loads("v = " + text)
+    except tomllib.TOMLDecodeError:
+        doc = None
+    if doc is not None and list(doc) == ["v"]:
+        return doc["v"]
+    if re.fullmatch(r"[+-]?\d+\s*/\s*\d+", text):
+        try:
+            return float(Fraction(text.replace(" ", "")))
+        except ZeroDivisionError:
+            pass
+    return text
+
+
+def _case_class(case: str) -> type[_Model]:
+    if case not in CASES:
+        raise InputError("case", f"{case!r} is not a known case: must be one of {', '.join(CASES)}")
+    return CASES[case]
+
+
+def _check_case_name(case: str, found: object, where: str) -> None:
+    if found != case:
+        raise InputError(
+            "case", f"{_show(found)} in {where} does not match the case {case!r} being run"
+        )
+
+
+def _merge(into: dict, data: Mapping) -> None:
+    for k, v in data.items():
+        if isinstance(v, Mapping) and isinstance(into.get(k), dict):
+            _merge(into[k], v)
+        else:
+            into[k] = dict(v) if isinstance(v, Mapping) else v
+
+
+def _apply(cls: type[BaseModel], data: dict, keys: list[str], value: object) -> None:
+    """Set ``data[k0][k1]... = value``, checking each key against the schema."""
+    model: type[BaseModel] | None = cls
+    node = data
+    for depth, key in enumerate(keys):
+        here = _dotted(keys[: depth + 1])
+        last = depth == len(keys) - 1
+        if model is not None:
+            if key not in model.model_fields:
+                raise InputError(here, f"unknown key; allowed keys: {_allowed(model)}")
+            ann = model.model_fields[key].annotation
+            sub = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+            is_table = sub is not None or get_origin(ann) is dict
+        else:  # inside a free-form table (solver.petsc_options): any key, scalar values
+            sub, is_table = None, False
+        if last:
+            if isinstance(value, Mapping) and isinstance(node.get(key), dict):
+                _merge(node[key], value)
+            else:
+                node[key] = dict(value) if isinstance(value, Mapping) else value
+            return
+        if not is_table:
+            raise InputError(
+                _dotted(keys), f"{here} is a value, not a table: nothing to set under it"
+            )
+        child = node.setdefault(key, {})
+        if not isinstance(child, dict):
+            raise InputError(here, f"{_show(child)} is not a table: cannot set {_dotted(keys)}")
+        node, model = child, sub
+
+
+def load_case(
+    case: str,
+    config: str | os.PathLike | None = None,
+    overrides: Sequence[str] = (),
+) -> BiasExtensionCase:
+    """The validated case: defaults of ``CASES[case]``, then the file, then each ``--set``.
+
+    ``config`` is a TOML file; its top-level ``case`` key, if any, must equal ``case``.
+    ``overrides`` are ``KEY=VALUE`` strings (:func:`parse_set`) applied in order. Raises
+    one InputError for any bad input, naming the dotted field.
+    """
+    cls = _case_class(case)
+    data: dict[str, Any] = {}
+    if config is not None:
+        content = read_toml(config)
+        if "case" in content:
+            _check_case_name(case, content["case"], os.fspath(config))
+        _merge(data, content)
+    for item in overrides:
+        keys, value = parse_set(item)
+        if keys == ["case"]:
+            _check_case_name(case, value, f"--set {item}")
+        _apply(cls, data, keys, value)
+    return cls.model_validate(data)
+
+
+def _plain(model: BaseModel, keep_none: bool) -> dict[str, Any]:
+    """Fields in schema order as plain Python values (tables, lists, scalars)."""
+    unused = model._unused() if isinstance(model, _Model) else set()
+    out: dict[str, Any] = {}
+    for name in type(model).model_fields:
+        if name in unused:
+            continue
+        v = getattr(model, name)
+        if isinstance(v, BaseModel):
+            v = _plain(v, keep_none)
+        elif isinstance(v, tuple | list):
+            v = list(v)
+        elif isinstance(v, Mapping):
+            v = dict(v)
+        if v is None and not keep_none:
+            continue
+        out[name] = v
+    return out
+
+
+def case_to_dict(model: BaseModel) -> dict[str, Any]:
+    """The resolved case (or section) as a JSON-serialisable dict (for summary.json).
+
+    Same content as :func:`case_to_toml`: unset optional angles are ``None``, a threshold
+    set by an angle is left out (see :meth:`BiasExtensionCase.medium_parameters` for the
+    values in use). Non-finite floats (refused by the schema anyway) become ``None``.
+    """
+
+    def finite(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: finite(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [finite(x) for x in v]
+        return v
+
+    return finite(_plain(model, keep_none=True))
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _toml_string(s: str) -> str:
+    out = ['"']
+    for ch in s:
+        if ch == '"':
+            out.append('\\"')
+        elif ch == "\\":
+            out.append("\\\\")
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\t":
+            out.append("\\t")
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    out.append('"')
+    return "".join(out)
+
+
+def _toml_key(k: str) -> str:
+    return k if _BARE_KEY.fullmatch(k) else _toml_string(k)
+
+
+def _toml_value(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)  # round-trips exactly; TOML spells inf and nan the same way
+    if isinstance(v, str):
+        return _toml_string(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return (
+            "{" + ", ".join(f"{_toml_key(str(k))} = {_toml_value(x)}" for k, x in v.items()) + "}"
+        )
+    raise TypeError(f"no TOML form for {type(v).__name__}")
+
+
+def _emit(lines: list[str], path: list[str], table: Mapping[str, Any]) -> None:
+    for k, v in table.items():
+        if not isinstance(v, Mapping):
+            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+    for k, v in table.items():
+        if isinstance(v, Mapping):
+            lines.append("")
+            lines.append("[" + ".".join(_toml_key(p) for p in [*path, k]) + "]")
+            _emit(lines, [*path, k], v)
+
+
+def case_to_toml(case_model: BaseModel) -> str:
+    """The resolved case as TOML text; ``load_case`` of that text gives an equal model."""
+    name = getattr(case_model, "case", None)
+    lines = [
+        f"# dolfinx_preform case{' ' + repr(name) if name else ''}, resolved "
+        "(units: inch, lbf, s, psi; angles in degrees)"
+    ]
+    _emit(lines, [], _plain(case_model, keep_none=False))
+    return "\n".join(lines) + "\n"
