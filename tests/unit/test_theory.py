@@ -1,0 +1,159 @@
+"""Closed-form bias-extension kinematics (post/theory.py)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from dolfinx_preform.exceptions import InputError
+from dolfinx_preform.geometry import box_strains
+from dolfinx_preform.post.theory import (
+    box_stretches,
+    central_zone_length,
+    pin_jointed_half_angle,
+    pin_jointed_lock_elongation,
+    shear_angle,
+    zone_of_shear,
+)
+
+
+def test_brief_check_values():
+    # BRIEF §4, 16 × 8 in at ±45°: D = L − W = 8 in, d = elongation · 16 in,
+    # cos θ = (D + d) / (√2 D).
+    #   10 %: d = 1.6 in, cos θ = 9.6 / 11.314 = 0.84853, θ = 31.95° (BRIEF: 31.9°)
+    #   15 %: d = 2.4 in, cos θ = 10.4 / 11.314 = 0.91924, θ = 23.18° (BRIEF: 23.2°)
+    assert pin_jointed_half_angle(0.10) == pytest.approx(31.9, abs=0.05)
+    assert pin_jointed_half_angle(0.15) == pytest.approx(23.2, abs=0.05)
+    assert pin_jointed_half_angle(0.0) == pytest.approx(45.0)
+
+
+def test_brief_lock_elongation():
+    # cos θ = 1  <=>  D + d = √2 D  <=>  d = D (√2 − 1) = 8 · 0.41421 = 3.314 in = 20.71 % of 16 in.
+    lock = pin_jointed_lock_elongation(16.0, 8.0)
+    assert lock == pytest.approx(8.0 * (math.sqrt(2.0) - 1.0) / 16.0, rel=1e-12)
+    assert round(100.0 * lock, 1) == 20.7
+    assert pin_jointed_half_angle(lock) == pytest.approx(0.0, abs=1e-3)
+
+
+@given(
+    elongation=st.floats(0.0, 0.2),
+    length=st.floats(9.0, 40.0),
+    width=st.floats(1.0, 8.0),
+)
+def test_reduces_to_brief_formula_at_45(elongation, length, width):
+    # General θ0: cos θ = cos θ0 (D + d) / D with D = L − W cot θ0; at 45° cot θ0 = 1 and
+    # cos 45° = 1/√2, so it is the BRIEF's (D + d) / (√2 D) with D = L − W.
+    D, d = length - width, elongation * length
+    c = (D + d) / (math.sqrt(2.0) * D)
+    theta = pin_jointed_half_angle(elongation, length, width, 45.0)
+    if c <= 1.0:
+        assert theta == pytest.approx(math.degrees(math.acos(c)), abs=1e-9)
+    else:
+        assert math.isnan(theta)
+
+
+@pytest.mark.parametrize("theta0", [20.0, 30.0, 45.0, 60.0])
+def test_general_initial_angle(theta0):
+    # Zone III on the load axis: L minus the two clamp triangles of height (W/2) cot θ0.
+    # A zone III tow segment of length ℓ = D / cos θ0 keeps its length; its axial
+    # projection grows to D + d, so cos θ = (D + d) / ℓ.
+    L, W = 24.0, 6.0
+    t0 = math.radians(theta0)
+    D = L - W / math.tan(t0)
+    assert central_zone_length(L, W, theta0) == pytest.approx(D)
+    ell = D / math.cos(t0)
+    lock = pin_jointed_lock_elongation(L, W, theta0)
+    assert D + lock * L == pytest.approx(ell)  # straight along the axis at the lock
+    for s in (0.0, 0.3, 0.9):
+        e = s * lock
+        expected = math.degrees(math.acos((D + e * L) / ell))
+        assert pin_jointed_half_angle(e, L, W, theta0) == pytest.approx(expected, abs=1e-9)
+    assert np.isnan(pin_jointed_half_angle(1.01 * lock, L, W, theta0))
+
+
+def test_vectorised_and_nan_past_the_lock():
+    lock = pin_jointed_lock_elongation(16.0, 8.0)
+    e = np.array([[0.0, 0.1, 0.15], [lock, lock + 1e-6, np.nan]])
+    theta = pin_jointed_half_angle(e)
+    assert theta.shape == e.shape
+    for idx in np.ndindex(e.shape):
+        scalar = pin_jointed_half_angle(float(e[idx]))
+        assert np.isnan(theta[idx]) == np.isnan(scalar)
+        if not np.isnan(scalar):
+            assert theta[idx] == pytest.approx(scalar)
+    assert np.isfinite(theta[1, 0])  # at the lock: θ = 0, not NaN
+    assert np.isnan(theta[1, 1]) and np.isnan(theta[1, 2])
+    assert np.isnan(pin_jointed_half_angle(0.5))
+    assert np.isnan(pin_jointed_half_angle(-0.6))  # d < −D: the centre would turn inside out
+    # monotonic: scissoring only closes the angle
+    assert np.all(np.diff(pin_jointed_half_angle(np.linspace(0.0, lock, 50))) < 0.0)
+
+
+def test_pin_jointed_box_stretch_is_the_zone_strain():
+    # The crossing boxes of zone III stretch along the axis by (D + d) / D.
+    e = np.linspace(0.0, 0.2, 11)
+    lam_l, lam_w = box_stretches(pin_jointed_half_angle(e))
+    assert lam_l == pytest.approx((8.0 + 16.0 * e) / 8.0)
+    assert np.all(lam_w <= 1.0)
+
+
+@pytest.mark.parametrize(("length", "width", "field"), [(8.0, 8.0, "length"), (0.0, 8.0, "length")])
+def test_no_central_zone_is_an_input_error(length, width, field):
+    with pytest.raises(InputError) as e:
+        pin_jointed_lock_elongation(length, width)
+    assert e.value.field == field
+
+
+def test_box_stretches():
+    lam_l, lam_w = box_stretches(45.0)
+    assert lam_l == pytest.approx(1.0) and lam_w == pytest.approx(1.0)
+    angles = np.array([[40.0, 30.0], [26.8, np.nan]])
+    lam_l, lam_w = box_stretches(angles)
+    assert lam_l.shape == angles.shape and np.isnan(lam_w[1, 1])
+    for a in (40.0, 30.0, 26.8, 18.5):
+        ref = box_strains(a)  # the scalar version in geometry/jamming.py
+        ll, lw = box_stretches(a)
+        assert ll == pytest.approx(1.0 + ref["eng_length"])
+        assert lw == pytest.approx(1.0 + ref["eng_width"])
+    # BRIEF §3: stage 2 starts at ln(W/W0) = −0.45, i.e. near 26.8° half angle.
+    assert math.log(box_stretches(26.8)[1]) == pytest.approx(-0.45, abs=1e-3)
+    # other initial angles: identity at θ0
+    assert box_stretches(30.0, 30.0) == pytest.approx((1.0, 1.0))
+
+
+def test_shear_angle():
+    assert shear_angle(90.0) == pytest.approx(0.0)
+    assert shear_angle(np.array([90.0, 60.0, np.nan])) == pytest.approx(
+        [0.0, 30.0, np.nan], nan_ok=True
+    )
+    assert shear_angle(60.0, initial_half_angle=30.0) == pytest.approx(0.0)
+
+
+def test_zone_of_shear_thresholds():
+    g3 = 20.0
+    gamma = np.array([np.nan, 0.0, -2.0, 4.9, 5.0, 10.0, 14.9, 15.0, 20.0, 26.0])
+    expected = [0, 1, 1, 1, 2, 2, 2, 3, 3, 3]
+    zone = zone_of_shear(gamma, g3)
+    assert zone.dtype.kind == "i"
+    assert zone.tolist() == expected
+    assert int(zone_of_shear(10.0, g3)) == 2
+    assert zone_of_shear(gamma.reshape(2, 5), g3).shape == (2, 5)
+
+
+def test_zone_of_shear_on_a_synthetic_specimen():
+    # Ideal zones with ±20 % scatter of γ_III around each zone's value: all recovered.
+    rng = np.random.default_rng(0)
+    g3 = 35.0
+    truth = rng.integers(0, 4, size=500)
+    ideal = np.array([np.nan, 0.0, 0.5 * g3, g3])[truth]
+    gamma = ideal + rng.uniform(-0.2, 0.2, size=truth.size) * g3
+    assert np.array_equal(zone_of_shear(gamma, g3), truth)
+
+
+@pytest.mark.parametrize("g3", [0.0, -5.0, float("nan"), float("inf")])
+def test_zone_of_shear_needs_a_sheared_centre(g3):
+    with pytest.raises(InputError) as e:
+        zone_of_shear([1.0, 2.0], g3)
+    assert e.value.field == "central_shear_angle"
