@@ -1,0 +1,147 @@
+"""The thesis' transition-medium law in DOLFINx, with its history at quadrature points.
+
+The LS-DYNA subroutine (BRIEF §3; the reference transcription is
+:mod:`.reference`) is hypoelastic: in the element's local frame it adds
+``C_stage : Δε`` to the stress, the stage (1, 2, 3 → E = 10, 20, 190 psi) being picked
+from the accumulated transverse strain, with G = 60 psi constant in shear. Here, at every
+quadrature point of the membrane:
+
+* the strain is the Hencky strain E = ½ ln C in the material axes (see
+  :mod:`..kinematics` for why), Voigt ``[E₁₁, E₂₂, 2E₁₂]``;
+* the converged state of the last step holds the strain Eₙ, the stress σₙ and the stage
+  kₙ (quadrature functions);
+* during Newton the *trial* stress is σ = σₙ + C(kₙ) : (E(u) − Eₙ), the stage taken from
+  the last converged state ("stage lag": the residual stays smooth inside a step; the
+  reference subroutine picks the stage from the updated strain, the difference is one
+  increment's worth of modulus jump and vanishes with the step size);
+* after a converged step, :meth:`TransitionMedium.commit` stores E, σ and the stage of
+  the new transverse strain E₂₂ (the subroutine's ``hisv(2)``, which for these
+  monotonic, coaxial paths equals the log strain; the real history is in σ).
+
+The internal virtual work is ∫ t₀ σ : δE dA₀ (t₀ = 0.016 in, reference area), and the
+tangent is its exact UFL derivative with σₙ, Eₙ, kₙ frozen: consistent, so Newton
+converges quadratically within a stage. Units: psi, in.
+"""
+
+from __future__ import annotations
+
+import basix.ufl
+import numpy as np
+import ufl
+
+from .. import compat  # noqa: F401
+from ..kinematics import hencky_strain, membrane_frame, right_cauchy_green
+from .reference import TransitionMediumParameters, stage_of
+
+import dolfinx.fem as fem  # isort: skip
+
+__all__ = ["QUADRATURE_DEGREE", "TransitionMedium"]
+
+#: 2 × 2 Gauss points on the quadrilaterals (full integration).
+QUADRATURE_DEGREE = 2
+
+
+class TransitionMedium:
+    """Transition-medium law on a membrane mesh.
+
+    Attributes:
+        params: the law's parameters.
+        dx: the membrane measure with the law's quadrature.
+        strain_n, stress_n: converged Hencky strain [E₁₁, E₂₂, 2E₁₂] and stress
+            [σ₁₁, σ₂₂, σ₁₂] (psi) at the quadrature points.
+        stage_n: converged stage (1, 2, 3) at the quadrature points.
+    """
+
+    def __init__(self, mesh, params: TransitionMediumParameters | None = None):
+        self.mesh = mesh
+        self.params = params or TransitionMediumParameters()
+        cell = mesh.basix_cell()
+        qv = basix.ufl.quadrature_element(cell, value_shape=(3,), degree=QUADRATURE_DEGREE)
+        qs = basix.ufl.quadrature_element(cell, value_shape=(), degree=QUADRATURE_DEGREE)
+        self.Q3 = fem.functionspace(mesh, qv)
+        self.Q = fem.functionspace(mesh, qs)
+        self.strain_n = fem.Function(self.Q3, name="strain")
+        self.stress_n = fem.Function(self.Q3, name="stress")
+        self.stage_n = fem.Function(self.Q, name="stage")
+        self.stage_n.x.array[:] = 1.0
+        # stage moduli at the points (refreshed on commit)
+        self._c11 = fem.Function(self.Q)
+        self._c12 = fem.Function(self.Q)
+        self._refresh_moduli()
+        self.dx = ufl.Measure(
+            "dx",
+            domain=mesh,
+            metadata={"quadrature_degree": QUADRATURE_DEGREE, "quadrature_rule": "default"},
+        )
+        self.frame = membrane_frame(mesh)
+        self._points = self.Q.element.interpolation_points
+        if callable(self._points):  # property vs method across versions
+            self._points = self._points()
+
+    # -- UFL -----------------------------------------------------------------------------
+    def strain(self, u):
+        """Hencky strain tensor (2 × 2) of the displacement u in the material axes."""
+        return hencky_strain(right_cauchy_green(u, self.frame))
+
+    def strain_voigt(self, u):
+        E = self.strain(u)
+        return ufl.as_vector([E[0, 0], E[1, 1], 2.0 * E[0, 1]])
+
+    def stress_voigt(self, u):
+        """Trial stress [σ₁₁, σ₂₂, σ₁₂] (psi) = σₙ + C(kₙ) : (E(u) − Eₙ)."""
+        d = self.strain_voigt(u) - self.strain_n
+        p = self.params
+        s_n = self.stress_n
+        return ufl.as_vector(
+            [
+                s_n[0] + self._c11 * d[0] + self._c12 * d[1],
+                s_n[1] + self._c12 * d[0] + self._c11 * d[1],
+                s_n[2] + p.capa * p.G * d[2],
+            ]
+        )
+
+    def residual(self, u, v):
+        """∫ t₀ σ : δE dA₀ (lbf·in per unit virtual displacement)."""
+        s = self.stress_voigt(u)
+        S = ufl.as_matrix([[s[0], s[2]], [s[2], s[1]]])
+        dE = ufl.derivative(self.strain(u), u, v)
+        return self.params.thickness * ufl.inner(S, dE) * self.dx
+
+    def area_ratio(self, u):
+        """J = √det C, the current over reference area at the quadrature points."""
+        return ufl.sqrt(ufl.det(right_cauchy_green(u, self.frame)))
+
+    # -- state ---------------------------------------------------------------------------
+    def _refresh_moduli(self):
+        stage = np.rint(self.stage_n.x.array).astype(int)
+        E = np.choose(stage - 1, [self.params.E1, self.params.E2, self.params.E3])
+        nu = np.choose(stage - 1, [self.params.nu1, self.params.nu2, self.params.nu3])
+        # plane-stress Hooke: E/(1−ν²) [[1, ν], [ν, 1]] (reference.plane_stress_stiffness)
+        self._c11.x.array[:] = E / (1.0 - nu**2)
+        self._c12.x.array[:] = E * nu / (1.0 - nu**2)
+
+    def expression(self, ufl_expr):
+        return fem.Expression(ufl_expr, self._points)
+
+    def make_commit(self, u):
+        """Compile the commit expressions for displacement function ``u`` (once)."""
+        self._e_strain = self.expression(self.strain_voigt(u))
+        self._e_stress = self.expression(self.stress_voigt(u))
+        self._e_area = self.expression(self.area_ratio(u))
+        self._tmp3 = fem.Function(self.Q3)
+        self._tmpJ = fem.Function(self.Q)
+
+    def commit(self):
+        """Store the converged strain, stress and stage (call after a converged step)."""
+        self._tmp3.interpolate(self._e_stress)  # uses the old strain_n: evaluate first
+        self.stress_n.x.array[:] = self._tmp3.x.array
+        self.strain_n.interpolate(self._e_strain)
+        e_yy = self.strain_n.x.array.reshape(-1, 3)[:, 1]
+        self.stage_n.x.array[:] = stage_of(e_yy, self.params)
+        self._refresh_moduli()
+
+    def min_area_ratio(self) -> float:
+        """Smallest J at this rank's quadrature points for the current u (local)."""
+        self._tmpJ.interpolate(self._e_area)
+        a = self._tmpJ.x.array
+        return float(a.min()) if a.size else np.inf

@@ -1,0 +1,92 @@
+"""The DOLFINx transition-medium law against the reference material point (one element)."""
+
+import dolfinx.fem as fem
+import numpy as np
+import pytest
+import scipy.linalg
+
+from dolfinx_preform import compat
+from dolfinx_preform.materials.reference import TransitionMediumParameters, drive
+from dolfinx_preform.materials.transition_medium import TransitionMedium
+
+
+def _one_quad(comm):
+    x = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+    cells = np.array([[0, 1, 2, 3]], dtype=np.int64)
+    if comm.rank != 0:
+        x, cells = np.empty((0, 3)), np.empty((0, 4), np.int64)
+    return compat.create_mesh(comm, cells, x, compat.coordinate_element(3))
+
+
+def _path(n):
+    """Homogeneous maps A(t): transverse compaction to stretch e^-1.05 (through all three
+    stages: thresholds -0.45 and -0.80), axial extension, and a growing shear."""
+    t = np.linspace(0.0, 1.0, n + 1)[1:]
+    maps = []
+    for s in t:
+        A = np.eye(3)
+        A[0, 0] = np.exp(0.35 * s)
+        A[1, 1] = np.exp(-1.05 * s)
+        A[0, 1] = 0.15 * s
+        maps.append(A)
+    return maps
+
+
+def _hencky_voigt(A):
+    E = 0.5 * scipy.linalg.logm(A[:, :2].T @ A[:, :2]).real
+    return np.array([E[0, 0], E[1, 1], 2 * E[0, 1]])
+
+
+@pytest.mark.parametrize("n", [200, 800])
+def test_law_matches_reference_driver_through_three_stages(comm, n):
+    p = TransitionMediumParameters()
+    mesh = _one_quad(comm)
+    law = TransitionMedium(mesh, p)
+    V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+    u = fem.Function(V)
+    law.make_commit(u)
+    maps = _path(n)
+    stages, stresses = [], []
+    for A in maps:
+        u.interpolate(lambda x, A=A: (A - np.eye(3)) @ x)
+        law.commit()
+        s = law.stress_n.x.array.reshape(-1, 3)
+        st = law.stage_n.x.array
+        if s.size:
+            assert np.ptp(s, axis=0).max() < 1e-9  # homogeneous: same at all 4 points
+            stresses.append(s[0].copy())
+            stages.append(int(st[0]))
+    if not stresses:
+        return
+    stresses = np.array(stresses)
+    path = np.array([_hencky_voigt(A) for A in maps])
+    ref = drive(path, p).in_plane_stress
+    assert set(stages) == {1, 2, 3}
+    # Until the first threshold crossing both integrate C1 exactly: identical to round-off.
+    first = stages.index(2)
+    np.testing.assert_allclose(stresses[: first - 1], ref[: first - 1], rtol=1e-10, atol=1e-10)
+    # The DOLFINx law takes the stage of the last converged state (one increment late), so
+    # at each of the two crossings it spends at most one increment with the old stiffness:
+    # the gap is bounded by sum over crossings of |C_new - C_old|_inf * |increment|_inf.
+    C = [p.stiffness(k) for k in (1, 2, 3)]
+    dmax = np.abs(np.diff(path, axis=0)).max()
+    bound = (np.abs(C[1] - C[0]).sum(axis=1).max() + np.abs(C[2] - C[1]).sum(axis=1).max()) * dmax
+    gap = np.abs(stresses - ref).max()
+    print(f"n = {n}: gap {gap:.3g} psi, bound {bound:.3g} psi")
+    assert gap <= bound * (1 + 1e-9), (gap, bound)
+    assert stages[-1] == 3
+
+
+def test_trial_stress_is_not_committed(comm):
+    mesh = _one_quad(comm)
+    law = TransitionMedium(mesh)
+    V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+    u = fem.Function(V)
+    law.make_commit(u)
+    u.interpolate(lambda x: np.stack([0.1 * x[0], -0.2 * x[1], 0 * x[0]]))
+    before = law.stress_n.x.array.copy()
+    law.min_area_ratio()  # evaluates the current state without committing
+    np.testing.assert_array_equal(law.stress_n.x.array, before)
+    law.commit()
+    if law.stress_n.x.array.size:
+        assert np.abs(law.stress_n.x.array).max() > 0
