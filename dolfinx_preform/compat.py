@@ -61,3 +61,12 @@ def geometry_dofmap(mesh) -> np.ndarray:
     if DOLFINX_VERSION >= (0, 10):
         return mesh.geometry.dofmaps[0]
     return mesh.geometry.dofmap
+
+
+def create_vector(V, form=None):
+    """A ghosted PETSc vector of space V (0.11: from V; 0.9: from a linear form)."""
+    import dolfinx.fem.petsc as fp
+
+    if DOLFINX_VERSION >= (0, 10):
+        return fp.create_vector(V)
+    return fp.create_vector(form)

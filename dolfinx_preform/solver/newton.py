@@ -1,0 +1,119 @@
+"""PETSc SNES Newton on a :class:`~.system.CoupledSystem`, behind a thin wrapper.
+
+Defaults (``DEFAULT_OPTIONS``): Newton with a basic (full-step) line search, direct
+solve with MUMPS LU on the system without its Dirichlet rows (PCREDISTRIBUTE), absolute
+and relative residual tolerances, divergence test off
+(the first MIP iterate may raise the residual). Every option can be overridden by the
+caller (``options``) and from the PETSc command line / environment under the solver's
+unique prefix (``preform_<n>_``). The converged reason is always checked, never asserted.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from mpi4py import MPI
+
+from .. import compat  # noqa: F401
+
+from petsc4py import PETSc  # isort: skip
+
+__all__ = ["DEFAULT_OPTIONS", "NewtonResult", "NewtonSolver"]
+
+DEFAULT_OPTIONS: dict[str, object] = {
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "basic",
+    "snes_rtol": 1e-9,
+    "snes_atol": 1e-9,
+    "snes_stol": 0.0,
+    "snes_max_it": 30,
+    "snes_divergence_tolerance": -1.0,
+    # PCREDISTRIBUTE drops the rows and columns of the Dirichlet dofs (identity rows) and
+    # hands the rest to MUMPS LU with its automatic ordering choice; measured on the
+    # thesis bias case (benchmarks/bias_extension.py): 68 ms per Newton iteration against
+    # 115 ms for plain MUMPS LU on the whole system.
+    "ksp_type": "preonly",
+    "pc_type": "redistribute",
+    "redistribute_ksp_type": "preonly",
+    "redistribute_pc_type": "lu",
+    "redistribute_pc_factor_mat_solver_type": "mumps",
+    "redistribute_mat_mumps_icntl_7": 7,
+}
+
+_counter = itertools.count()
+
+
+@dataclass
+class NewtonResult:
+    converged: bool
+    reason: str
+    iterations: int
+    residuals: list[float] = field(default_factory=list)
+
+
+def _reason_name(code: int) -> str:
+    for name in dir(PETSc.SNES.ConvergedReason):
+        if not name.startswith("_") and getattr(PETSc.SNES.ConvergedReason, name) == code:
+            return name
+    return str(code)
+
+
+class NewtonSolver:
+    """SNES Newton for ``system`` with residual/Jacobian callbacks.
+
+    Args:
+        system: provides ``residual(snes, x, F)``, ``jacobian(snes, x, J, P)``, ``F``, ``J``.
+        options: PETSc options merged over ``DEFAULT_OPTIONS`` (keys without prefix).
+        prefix: options prefix; a unique ``preform_<n>_`` by default.
+    """
+
+    def __init__(self, system, options: dict | None = None, prefix: str | None = None):
+        self.system = system
+        comm = system.Vs.mesh.comm
+        self.prefix = prefix or f"preform_{next(_counter)}_"
+        self.options = {**DEFAULT_OPTIONS, **(options or {})}
+        opts = PETSc.Options()
+        for k, v in self.options.items():
+            key = f"{self.prefix}{k}"
+            if not opts.hasName(key):  # the command line wins over the defaults
+                opts[key] = v
+        snes = PETSc.SNES().create(comm)
+        snes.setOptionsPrefix(self.prefix)
+        snes.setFunction(system.residual, system.F.duplicate())
+        snes.setJacobian(system.jacobian, system.J)
+        snes.setFromOptions()
+        snes.getKSP().setFromOptions()
+        self._residuals: list[float] = []
+        snes.setMonitor(lambda _s, _it, norm: self._residuals.append(float(norm)))
+        self.snes = snes
+        self.solve_time = 0.0  # seconds inside SNES (assembly callbacks included)
+
+    def solve(self, x: PETSc.Vec) -> NewtonResult:
+        """Solve F(x) = 0 from the initial guess x (updated in place)."""
+        self._residuals = []
+        t0 = time.perf_counter()
+        try:
+            self.snes.solve(None, x)
+        except PETSc.Error as e:  # e.g. a zero pivot in the factorisation
+            its = self.snes.getIterationNumber()
+            return NewtonResult(False, f"PETSc error {e.ierr}", its, list(self._residuals))
+        finally:
+            self.solve_time += time.perf_counter() - t0
+        code = self.snes.getConvergedReason()
+        res = list(self._residuals)
+        ok = code > 0 and all(math.isfinite(r) for r in res)
+        if ok:
+            with x.localForm() as xl:
+                finite = bool(np.isfinite(xl.array_r).all())
+            ok = x.getComm().tompi4py().allreduce(finite, op=MPI.LAND)
+        return NewtonResult(ok, _reason_name(code), self.snes.getIterationNumber(), res)
+
+    def destroy(self):
+        self.snes.destroy()
+        opts = PETSc.Options()
+        for k in self.options:
+            opts.delValue(f"{self.prefix}{k}")

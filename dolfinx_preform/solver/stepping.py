@@ -1,0 +1,81 @@
+"""Adaptive load stepping: grow after easy steps, cut back after failures, hit milestones.
+
+A small object in the manner of FESTIM's ``Stepsize``: the load loop asks for the next
+increment, reports how the step went, and never steps over a milestone (an output level
+the run must land on exactly).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["StepControl"]
+
+
+@dataclass
+class StepControl:
+    """Load-increment control on a load parameter running from ``start`` to ``end``.
+
+    Attributes:
+        initial, min_step, max_step: increments (load units).
+        growth: factor after a step that converged in <= ``easy_iterations``.
+        cutback: factor after a failed step.
+        milestones: load levels to land on exactly (``end`` is always one).
+    """
+
+    end: float
+    initial: float
+    min_step: float
+    max_step: float
+    growth: float = 1.5
+    cutback: float = 0.5
+    easy_iterations: int = 5
+    milestones: list[float] = field(default_factory=list)
+    start: float = 0.0
+
+    def __post_init__(self):
+        self.load = self.start
+        self.step = min(self.initial, self.max_step)
+        self.milestones = sorted(
+            {m for m in self.milestones if self.start < m < self.end} | {self.end}
+        )
+        self._tol = 1e-12 * max(1.0, abs(self.end))
+
+    @property
+    def done(self) -> bool:
+        return self.load >= self.end - self._tol
+
+    def next_target(self) -> float:
+        """The load level of the next attempt (clamped to the next milestone)."""
+        target = self.load + self.step
+        for m in self.milestones:
+            if m > self.load + self._tol:
+                if target >= m - self._tol or m - target < 0.25 * self.step:
+                    target = m  # land on it, and avoid a sliver of a step just before it
+                break
+        return target
+
+    def accept(self, target: float, iterations: int):
+        """Record a converged step to ``target``; maybe grow the increment."""
+        taken = target - self.load
+        self.load = target
+        if iterations <= self.easy_iterations:
+            self.step = min(self.max_step, max(self.step, taken) * self.growth)
+        else:
+            self.step = min(self.max_step, max(self.step, taken))
+
+    def reject(self, suggested: float | None = None) -> bool:
+        """Record a failed attempt; return False when the step fell below ``min_step``.
+
+        The next increment is ``cutback`` times the last one, or ``suggested`` when the
+        caller knows better (e.g. a secant estimate of where a constraint is met) and it
+        is smaller than that.
+        """
+        step = self.step * self.cutback
+        if suggested is not None and 0.0 < suggested < step:
+            step = suggested
+        self.step = step
+        return self.step >= self.min_step * (1 - 1e-9)
+
+    def is_milestone(self, load: float) -> bool:
+        return any(abs(load - m) <= self._tol for m in self.milestones)

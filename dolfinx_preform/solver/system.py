@@ -1,0 +1,174 @@
+"""The coupled truss + membrane system: residual and Jacobian on the membrane dofs.
+
+Unknowns are the membrane's P1 displacement dofs; the tow displacement is u_t = P u_s
+(:func:`..coupling.injection_matrix`), so
+
+    F = F_s + Pᵀ F_t,        J = J_s + Pᵀ J_t P.
+
+Pᵀ J_t P couples the two end nodes of each tow segment, which are two corners of one
+membrane quad: its sparsity is a subset of J_s's and it is added in place. Dirichlet
+conditions are imposed on the membrane dofs: the solution vector carries the prescribed
+values, their residual rows read x − g and their Jacobian rows and columns are those of
+the identity. Units: lbf (residual), lbf/in (Jacobian).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+
+from .. import compat
+from ..coupling import injection_matrix
+
+from petsc4py import PETSc  # isort: skip
+import dolfinx.fem as fem  # isort: skip
+import dolfinx.fem.petsc as fem_petsc  # isort: skip
+
+__all__ = ["JIT_OPTIONS", "CoupledSystem", "Dirichlet"]
+
+#: C compiler flags of the membrane kernels (the Hencky strain's derivatives make them the
+#: costliest part of a Newton iteration).
+JIT_OPTIONS = {"cffi_extra_compile_args": ["-O3", "-march=native"]}
+
+
+@dataclass
+class Dirichlet:
+    """Prescribed membrane dofs: local (unblocked) indices and the values per unit load.
+
+    The value at load factor λ is ``offset + λ * rate``.
+    """
+
+    dofs: np.ndarray  # local unblocked dof indices (owned and ghost)
+    offset: np.ndarray
+    rate: np.ndarray
+
+
+class CoupledSystem:
+    """Residual/Jacobian assembly of membrane + tows for the SNES solver.
+
+    Args:
+        preform: :class:`~dolfinx_preform.mesh.PreformMesh`.
+        medium: the membrane law (``residual(u, v)`` UFL form factory, ``dx``).
+        tow_section: :class:`~dolfinx_preform.materials.tow.TowSection`.
+        mip: mixed-integration-point tow tangent (see :mod:`..materials.tow`).
+        extra_membrane_forms: callables ``(u, v) -> UFL form`` added to the membrane
+            residual (contact, stabilisation), differentiated for the tangent.
+    """
+
+    def __init__(self, preform, medium_factory, tow_section, mip: bool = True, extra=()):
+        from ..materials.tow import TowLaw
+
+        self.preform = preform
+        self.Vs = fem.functionspace(preform.membrane, ("Lagrange", 1, (3,)))
+        self.Vt = fem.functionspace(preform.tows, ("Lagrange", 1, (3,)))
+        self.u = fem.Function(self.Vs, name="displacement")
+        self.u_t = fem.Function(self.Vt, name="tow_displacement")
+        self.P = injection_matrix(self.Vt, self.Vs, preform.num_nodes)
+        self.medium = medium_factory(preform.membrane)
+        v, du = ufl.TestFunction(self.Vs), ufl.TrialFunction(self.Vs)
+        Fs = self.medium.residual(self.u, v)
+        for f in extra:
+            Fs = Fs + f(self.u, v)
+        self.Fs_form = fem.form(Fs, jit_options=JIT_OPTIONS)
+        self.Js_form = fem.form(ufl.derivative(Fs, self.u, du), jit_options=JIT_OPTIONS)
+        self.tow = TowLaw(preform.tows, self.u_t, tow_section, mip=mip)
+        self.Ft_form = fem.form(self.tow.residual_form)
+        self.Jt_form = fem.form(self.tow.jacobian_form)
+        self.medium.make_commit(self.u)
+
+        self.F = compat.create_vector(self.Vs, self.Fs_form)
+        self.Ft = compat.create_vector(self.Vt, self.Ft_form)
+        self.J = fem_petsc.create_matrix(self.Js_form)
+        self.Jt = fem_petsc.create_matrix(self.Jt_form)
+        self._PtJP = None
+        self._tmp_s = self.u.x.petsc_vec.duplicate()
+        self.n_owned = self.Vs.dofmap.index_map.size_local * 3
+        self.bcs: list[Dirichlet] = []
+        self.set_dirichlet([])
+        self._load = 0.0
+        self.counts = {"residual": 0, "jacobian": 0}
+        self.timers = {"residual": 0.0, "jacobian": 0.0}  # seconds spent in assembly
+
+    # -- Dirichlet conditions -------------------------------------------------------------
+    def set_dirichlet(self, bcs: list[Dirichlet]):
+        self.bcs = bcs
+        empty = Dirichlet(np.empty(0, np.int32), np.empty(0), np.empty(0))
+        bcs = [empty, *bcs]
+        dofs, first = np.unique(np.concatenate([b.dofs for b in bcs]), return_index=True)
+        self._bc_dofs = dofs.astype(np.int32)
+        self._bc_offset = np.concatenate([b.offset for b in bcs])[first]
+        self._bc_rate = np.concatenate([b.rate for b in bcs])[first]
+        owned = self._bc_dofs < self.n_owned
+        self._bc_owned = self._bc_dofs[owned]
+        self._bc_owned_sel = owned
+        r0 = self.Vs.dofmap.index_map.local_range[0] * 3
+        self._bc_rows_global = (self._bc_owned + r0).astype(PETSc.IntType)
+
+    def bc_values(self, load: float) -> np.ndarray:
+        return self._bc_offset + load * self._bc_rate
+
+    def apply_bc_values(self, x: PETSc.Vec, load: float):
+        """Write the prescribed values at load factor ``load`` into x (owned entries)."""
+        vals = self.bc_values(load)[self._bc_owned_sel]
+        with x.localForm() as xl:
+            xl.array[self._bc_owned] = vals
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        self._load = load
+
+    # -- state ----------------------------------------------------------------------------
+    def _set_state(self, x: PETSc.Vec):
+        x.copy(self.u.x.petsc_vec)
+        self.u.x.scatter_forward()
+        self.P.mult(self.u.x.petsc_vec, self.u_t.x.petsc_vec)
+        self.u_t.x.scatter_forward()
+
+    def assemble_unconstrained_residual(self, x: PETSc.Vec, F: PETSc.Vec):
+        """F = F_s + Pᵀ F_t at x, before Dirichlet rows are replaced (reactions)."""
+        self._set_state(x)
+        with F.localForm() as fl:
+            fl.set(0.0)
+        fem_petsc.assemble_vector(F, self.Fs_form)
+        F.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        with self.Ft.localForm() as fl:
+            fl.set(0.0)
+        fem_petsc.assemble_vector(self.Ft, self.Ft_form)
+        self.Ft.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self.P.multTransposeAdd(self.Ft, F, F)
+
+    # -- SNES callbacks -------------------------------------------------------------------
+    def residual(self, snes, x: PETSc.Vec, F: PETSc.Vec):
+        t0 = time.perf_counter()
+        self.counts["residual"] += 1
+        self.assemble_unconstrained_residual(x, F)
+        g = self.bc_values(self._load)[self._bc_owned_sel]
+        F.array[self._bc_owned] = x.array_r[self._bc_owned] - g
+        self.timers["residual"] += time.perf_counter() - t0
+
+    def jacobian(self, snes, x: PETSc.Vec, J: PETSc.Mat, Jp: PETSc.Mat):
+        t0 = time.perf_counter()
+        self.counts["jacobian"] += 1
+        self._set_state(x)
+        self.tow.update_tangent_force()
+        J.zeroEntries()
+        fem_petsc.assemble_matrix(J, self.Js_form)
+        J.assemble()
+        self.Jt.zeroEntries()
+        fem_petsc.assemble_matrix(self.Jt, self.Jt_form)
+        self.Jt.assemble()
+        if self._PtJP is None:
+            self._PtJP = self.Jt.ptap(self.P)
+        else:
+            self.Jt.ptap(self.P, result=self._PtJP)
+        J.axpy(1.0, self._PtJP, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        J.zeroRowsColumns(self._bc_rows_global, diag=1.0)
+        self.timers["jacobian"] += time.perf_counter() - t0
+
+    # -- measures -------------------------------------------------------------------------
+    def reaction(self, dofs_local: np.ndarray) -> float:
+        """Sum over ranks of the unconstrained residual at the given owned local dofs."""
+        self.assemble_unconstrained_residual(self.u.x.petsc_vec, self._tmp_s)
+        local = float(self._tmp_s.array_r[dofs_local].sum())
+        return self.Vs.mesh.comm.allreduce(local)
