@@ -158,6 +158,59 @@ def _cmd_jamming_angle(args) -> int:
     return 0
 
 
+def _cmd_run(args) -> int:
+    from .config import load_case
+
+    case = load_case(args.case, config=args.config, overrides=args.set or [])
+    rank, comm = _rank0()
+    if comm is None:
+        from mpi4py import MPI
+
+        comm = MPI.COMM_WORLD
+    from .cases.runner import run_case
+
+    def progress(row, milestone, newton):
+        if not args.quiet:
+            _say(
+                rank,
+                f"step {row['step']:3d}  elongation {100 * row['elongation']:6.2f} %  "
+                f"force {row['force']:9.4g} lbf  centre half angle "
+                f"{row['center_half_angle']:6.2f} deg  Newton {row['newton_iterations']:2d}  "
+                f"min corner J {row['min_jacobian']:.3g}",
+            )
+
+    outcome, run_dir = run_case(case, args.out, comm, on_step=progress)
+    _say(rank, f"status: {outcome.status}: {outcome.reason}")
+    _say(
+        rank,
+        f"{outcome.steps} steps, {outcome.newton_iterations} Newton iterations, "
+        f"{outcome.wall_time:.2f} s in the load loop; results in {run_dir}",
+    )
+    return 0 if outcome.status == "completed" else 1
+
+
+def _cmd_show_config(args) -> int:
+    from .config import case_to_toml, load_case
+
+    case = load_case(args.case, config=args.config, overrides=args.set or [])
+    rank, _ = _rank0()
+    _say(rank, case_to_toml(case).rstrip())
+    return 0
+
+
+def _add_case_arguments(p) -> None:
+    from .config import CASES
+
+    p.add_argument("case", choices=sorted(CASES), help="the case")
+    p.add_argument("--config", help="a TOML case file merged over the case's defaults")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override one key, e.g. --set loading.max_elongation=0.3 (repeatable)",
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="preform",
@@ -218,6 +271,23 @@ def _parser() -> argparse.ArgumentParser:
         help="initial half fiber angle for the box strains (deg, default 45)",
     )
     ja.set_defaults(func=_cmd_jamming_angle)
+
+    run = sub.add_parser(
+        "run",
+        help="run a case (implicit Newton load stepping)",
+        description="Run a case into --out DIR: history.csv (one row per converged step), "
+        "summary.json (status completed | limit | failed, with the reason), case.toml, "
+        "fields/ for ParaView and PNG plots. Exit code 0 completed, 1 stopped early "
+        "(results so far kept), 2 bad input.",
+    )
+    _add_case_arguments(run)
+    run.add_argument("--out", required=True, help="the run directory (new or empty)")
+    run.add_argument("--quiet", action="store_true", help="no per-step progress lines")
+    run.set_defaults(func=_cmd_run)
+
+    show = sub.add_parser("show-config", help="print the resolved case as TOML")
+    _add_case_arguments(show)
+    show.set_defaults(func=_cmd_show_config)
     return p
 
 

@@ -108,11 +108,18 @@ python3.12, python3 and pyenv's versions); install one or set PREFORM_PYTHON=/pa
 }
 
 run_main() {
-  local out="$ROOT/results/bias_extension"
-  mkdir -p "$out"
-  "$VENV/bin/preform" mesh checkerboard --length 16 --width 8 --cell 1/6 \
-    -o "$out/bias_extension.msh" --png "$out/bias_extension.png"
-  say "results in $out (mesh and picture)"
+  # The main job: the thesis' bias-extension test (16 x 8 in, 4608 shells + 4608 trusses)
+  # to its requested 25 % elongation, or to the discrete model's kinematic limit.
+  local out="$ROOT/results/bias_extension" rc=0
+  if [ -e "$out/summary.json" ] || [ -e "$out/history.csv" ]; then
+    out="$out-$(date +%Y%m%d-%H%M%S)"
+  fi
+  "$VENV/bin/preform" run bias-extension --out "$out" "$@" || rc=$?
+  case "$rc" in
+    0) say "completed; results in $out (history.csv, summary.json, *.png, fields/)" ;;
+    1) say "stopped early (see status in $out/summary.json); results so far in $out" ;;
+    *) exit "$rc" ;;
+  esac
 }
 
 run_tests() {

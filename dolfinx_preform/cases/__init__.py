@@ -1,0 +1,1 @@
+"""Cases: the pieces below assembled into runs (bias extension; the drape later)."""

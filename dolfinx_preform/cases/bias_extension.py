@@ -1,0 +1,324 @@
+"""The thesis' bias-extension (uniaxial) test, run implicitly.
+
+Set-up (BRIEF §4, thesis §3.2 and §3.4): a 16 × 8 in ±45° checkerboard (cell 1/6 in:
+4608 shells + 4608 trusses), every node fixed out of plane, the two short ends clamped
+(fixed transversely) and pulled apart by equal and opposite axial displacements
+±d/2, d = elongation · L, incrementally.
+
+Each converged step appends one row to ``history.csv``:
+
+=====================  ==========================================================
+column                 meaning (units)
+=====================  ==========================================================
+step                   converged step number
+elongation             d / L (fraction)
+displacement           end-to-end extension d (in)
+force                  axial reaction at the clamp x = L (lbf)
+center_half_angle      half fiber angle averaged over the crossings of the central
+                       region (deg)
+newton_iterations      Newton iterations of the step
+min_jacobian           smallest corner area ratio over all quads (convex iff > 0)
+min_qp_jacobian        smallest area ratio J = √det C at the quadrature points
+max_sliding            largest crossing sliding (in)
+max_stage              highest transition-medium stage reached
+attempts               load attempts of the step (1 + cut-backs)
+wall_time              seconds since the start of the load loop
+=====================  ==========================================================
+
+A step is accepted only if Newton converged (reason checked) *and* every quad is still
+convex and J ≥ ``solver.min_qp_jacobian`` at every quadrature point; otherwise the step
+is cut back from the last converged state. When the increment falls below
+``loading.min_step`` the run stops: ``limit`` when the last converged state is at the
+discrete model's kinematic limit (a quad about to turn non-convex: smallest corner
+area ratio below ``LIMIT_JACOBIAN`` or a rejected non-convex state), ``failed``
+otherwise. No state past the limit is ever written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from mpi4py import MPI
+
+from .. import (
+    compat,
+    tags,
+)
+from ..materials.tow import TowSection
+from ..materials.transition_medium import TransitionMedium
+from ..mesh import load_preform
+from ..post.measures import corner_jacobians, crossing_sliding
+from ..solver.newton import NewtonSolver
+from ..solver.stepping import StepControl
+from ..solver.system import CoupledSystem, Dirichlet
+
+import dolfinx.fem as fem  # isort: skip
+
+__all__ = ["HISTORY_COLUMNS", "LIMIT_JACOBIAN", "BiasExtension", "RunOutcome"]
+
+log = logging.getLogger(__name__)
+
+HISTORY_COLUMNS = [
+    "step",
+    "elongation",
+    "displacement",
+    "force",
+    "center_half_angle",
+    "newton_iterations",
+    "min_jacobian",
+    "min_qp_jacobian",
+    "max_sliding",
+    "max_stage",
+    "attempts",
+    "wall_time",
+]
+
+#: Below this smallest corner area ratio a quad counts as at the kinematic limit when the
+#: load can no longer be advanced (it is about to turn non-convex).
+LIMIT_JACOBIAN = 0.1
+
+
+@dataclass
+class RunOutcome:
+    status: str  # completed | limit | failed
+    reason: str
+    final_elongation: float
+    steps: int
+    newton_iterations: int
+    attempts: int
+    wall_time: float
+    history: list[dict] = field(default_factory=list)
+
+
+class BiasExtension:
+    """The bias-extension case built from a validated case model (see ``config``)."""
+
+    def __init__(self, case, comm: MPI.Comm = MPI.COMM_WORLD):
+        from ..geometry import checkerboard_model, gmsh_session
+
+        self.case = case
+        self.comm = comm
+        spec = case.mesh.spec()
+        self.spec = spec
+        with contextlib.ExitStack() as stack:
+            if comm.rank == 0:
+                stack.enter_context(gmsh_session())
+            checkerboard_model(spec, comm=comm)
+            self.preform = load_preform(None, comm)
+        params = case.medium_parameters()
+        tw = case.tows
+        section = TowSection(E=tw.E, width=tw.width, thickness=tw.thickness, shape=tw.section)
+        self.system = CoupledSystem(
+            self.preform,
+            lambda mesh: TransitionMedium(mesh, params),
+            section,
+            mip=case.solver.mip,
+        )
+        self._make_bcs()
+        options = {
+            "snes_max_it": case.solver.max_iterations,
+            "snes_rtol": case.solver.rtol,
+            "snes_atol": case.solver.atol,
+            **case.solver.petsc_options,
+        }
+        self.newton = NewtonSolver(self.system, options)
+        self._make_measures()
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _make_bcs(self):
+        V = self.system.Vs
+        pm = self.preform
+        L = self.spec.length
+        n_blocks = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
+        z = 3 * np.arange(n_blocks, dtype=np.int32) + 2
+        bcs = [Dirichlet(z, np.zeros(len(z)), np.zeros(len(z)))]
+        for tag, sign in ((tags.CLAMP_LEFT, -1.0), (tags.CLAMP_RIGHT, 1.0)):
+            facets = pm.membrane_facets.find(tag)
+            blocks = fem.locate_dofs_topological(V, 1, facets)
+            x, y = 3 * blocks, 3 * blocks + 1
+            bcs.append(Dirichlet(x, np.zeros(len(x)), np.full(len(x), sign * L / 2)))
+            bcs.append(Dirichlet(y, np.zeros(len(y)), np.zeros(len(y))))
+            if tag == tags.CLAMP_RIGHT:
+                n_owned = V.dofmap.index_map.size_local
+                self._right_x = x[blocks < n_owned]
+        self.system.set_dirichlet(bcs)
+
+    def _make_measures(self):
+        from ..post.fiber_angle import fiber_angle_field
+
+        pm = self.preform
+        mesh = pm.membrane
+        D0 = fem.functionspace(mesh, ("DG", 0))
+        self.angle = fem.Function(D0, name="fiber_angle")
+        self._fiber_angle = lambda: fiber_angle_field(pm, self.system.u, out=self.angle)
+        # the central region: crossings whose reference centroid is within c of the centre
+        X = mesh.geometry.x[compat.geometry_dofmap(mesh)].mean(axis=1)
+        c = max(0.5, 1.5 * self.spec.hx, 1.5 * self.spec.hy)
+        centre = np.array([self.spec.length / 2, self.spec.width / 2])
+        near = np.all(np.abs(X[:, :2] - centre) <= c, axis=1)
+        n_local = mesh.topology.index_map(2).size_local
+        crossing = np.zeros(len(X), bool)
+        crossing[pm.membrane_cells.find(tags.CROSSING_SHELL)] = True
+        self._central = np.flatnonzero(near & crossing & (np.arange(len(X)) < n_local))
+        if self.comm.allreduce(len(self._central)) == 0:
+            raise RuntimeError("no crossing in the central region")
+
+    # -- measures -------------------------------------------------------------------------
+    def measures(self) -> dict[str, float]:
+        comm = self.comm
+        sys_ = self.system
+        force = sys_.reaction(self._right_x)
+        self._fiber_angle()
+        vals = self.angle.x.array[self._central]
+        s, n = comm.allreduce(float(vals.sum())), comm.allreduce(len(vals))
+        mesh = self.preform.membrane
+        n_local = mesh.topology.index_map(2).size_local
+        cj = corner_jacobians(mesh, sys_.u)[:n_local]
+        sl = crossing_sliding(mesh, sys_.u)[:n_local]
+        return {
+            "force": force,
+            "center_half_angle": 0.5 * s / n,
+            "min_jacobian": comm.allreduce(float(cj.min()) if cj.size else np.inf, op=MPI.MIN),
+            "min_qp_jacobian": comm.allreduce(sys_.medium.min_area_ratio(), op=MPI.MIN),
+            "max_sliding": comm.allreduce(float(sl.max()) if sl.size else 0.0, op=MPI.MAX),
+            "max_stage": comm.allreduce(
+                float(sys_.medium.stage_n.x.array.max())
+                if sys_.medium.stage_n.x.array.size
+                else 1.0,
+                op=MPI.MAX,
+            ),
+        }
+
+    def _valid(self) -> tuple[bool, str, float]:
+        """Is the current (converged trial) state admissible?"""
+        mesh = self.preform.membrane
+        n_local = mesh.topology.index_map(2).size_local
+        cj = corner_jacobians(mesh, self.system.u)[:n_local]
+        min_cj = self.comm.allreduce(float(cj.min()) if cj.size else np.inf, op=MPI.MIN)
+        min_qp = self.comm.allreduce(self.system.medium.min_area_ratio(), op=MPI.MIN)
+        if min_cj <= 0.0:
+            return False, f"a quad turned non-convex (corner area ratio {min_cj:.3g})", min_cj
+        if min_qp < self.case.solver.min_qp_jacobian:
+            return False, f"area ratio {min_qp:.3g} < solver.min_qp_jacobian at a point", min_cj
+        return True, "", min_cj
+
+    # -- the load loop --------------------------------------------------------------------
+    def run(self, on_step=None) -> RunOutcome:
+        """Run the load loop; ``on_step(row, fields_due)`` is called after each converged
+        step (write history rows and fields there). Returns the outcome."""
+        case, sys_ = self.case, self.system
+        ld = case.loading
+        ctl = StepControl(
+            end=ld.max_elongation,
+            initial=ld.initial_step,
+            min_step=ld.min_step,
+            max_step=ld.max_step,
+            growth=case.solver.growth,
+            cutback=case.solver.cutback,
+            easy_iterations=case.solver.easy_iterations,
+            milestones=list(ld.levels()),
+        )
+        x = sys_.u.x.petsc_vec.duplicate()
+        x.set(0.0)
+        u_n = x.copy()  # last converged
+        u_nm1 = x.copy()  # the one before (for the secant predictor)
+        load_nm1 = 0.0
+        t0 = time.perf_counter()
+        step, total_its, attempts_total = 0, 0, 0
+        history: list[dict] = []
+        last_reason = ""
+        last_min_cj = 1.0
+        status, reason = "completed", f"reached elongation {ld.max_elongation:g}"
+        attempts = 0
+        predictor = True
+        while not ctl.done:
+            target = ctl.next_target()
+            attempts += 1
+            attempts_total += 1
+            # predictor: secant extrapolation from the last two converged states
+            u_n.copy(x)
+            if predictor and step > 0 and ctl.load > load_nm1:
+                x.axpy((target - ctl.load) / (ctl.load - load_nm1), u_n - u_nm1)
+            sys_.apply_bc_values(x, target)
+            sys_.tow.start_step()
+            res = self.newton.solve(x)
+            total_its += res.iterations
+            ok, why = res.converged, f"Newton: {res.reason} after {res.iterations} iterations"
+            suggested = None
+            if ok:
+                x.copy(sys_.u.x.petsc_vec)
+                sys_.u.x.scatter_forward()
+                ok, why, trial_cj = self._valid()
+                if not ok and trial_cj < last_min_cj:
+                    # secant estimate of the load where the smallest corner area ratio
+                    # reaches zero; aim at 70 % of the way there
+                    frac = last_min_cj / (last_min_cj - trial_cj)
+                    suggested = 0.7 * frac * (target - ctl.load)
+            if not ok:
+                last_reason = why
+                log.info("step to %.5f rejected: %s", target, why)
+                predictor = False
+                if not ctl.reject(suggested):
+                    if "non-convex" in why or "area ratio" in why or last_min_cj < LIMIT_JACOBIAN:
+                        status = "limit"
+                        reason = (
+                            f"kinematic limit of the discrete model at elongation {ctl.load:.5g}: "
+                            f"no admissible step beyond it down to {ld.min_step:g} ({last_reason}; "
+                            f"smallest corner area ratio at the limit {last_min_cj:.3g})"
+                        )
+                    else:
+                        status = "failed"
+                        reason = f"step below loading.min_step at {ctl.load:.5g}: {last_reason}"
+                    break
+                continue
+            # accepted: commit history, measure, report
+            sys_.medium.commit()
+            u_n.copy(u_nm1)
+            load_nm1 = ctl.load
+            x.copy(u_n)
+            ctl.accept(target, res.iterations)
+            predictor = True
+            step += 1
+            m = self.measures()
+            last_min_cj = m["min_jacobian"]
+            row = {
+                "step": step,
+                "elongation": target,
+                "displacement": target * self.spec.length,
+                "force": m["force"],
+                "center_half_angle": m["center_half_angle"],
+                "newton_iterations": res.iterations,
+                "min_jacobian": m["min_jacobian"],
+                "min_qp_jacobian": m["min_qp_jacobian"],
+                "max_sliding": m["max_sliding"],
+                "max_stage": m["max_stage"],
+                "attempts": attempts,
+                "wall_time": time.perf_counter() - t0,
+            }
+            attempts = 0
+            history.append(row)
+            log.info(
+                "step %d: elongation %.4f, force %.4g lbf, centre half angle %.2f deg, "
+                "%d iterations, min corner J %.3g",
+                step, target, row["force"], row["center_half_angle"], res.iterations,
+                row["min_jacobian"],
+            )  # fmt: skip
+            if on_step is not None:
+                on_step(row, ctl.is_milestone(target), res)
+        # leave u at the last converged state
+        u_n.copy(sys_.u.x.petsc_vec)
+        sys_.u.x.scatter_forward()
+        return RunOutcome(
+            status=status,
+            reason=reason,
+            final_elongation=ctl.load,
+            steps=step,
+            newton_iterations=total_its,
+            attempts=attempts_total,
+            wall_time=time.perf_counter() - t0,
+            history=history,
+        )
