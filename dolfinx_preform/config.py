@@ -616,6 +616,25 @@ class OutputConfig(_Model):
     )
 
 
+class ModelConfig(_Model):
+    """Which discrete model: the thesis' (tows share the membrane nodes) or sliding tows.
+
+    ``sliding``: tows with their own unknowns, tied to the membrane by a penalty stiff
+    across the tow (``k_normal``) and soft along it (``k_slide``), so crossings can slide
+    further than one quad allows (see ``dolfinx_preform.solver.sliding``). Stiffnesses in
+    lbf/in² (force per unit tow length per unit offset); 0 means the default: k_slide =
+    G · t / (2 h) (the medium's shear stiffness over two cells), k_normal = 1000 · k_slide.
+    """
+
+    _section: ClassVar[str] = "model"
+
+    formulation: Literal["thesis", "sliding"] = Field(
+        "thesis", description="the thesis' shared-node model or sliding tows"
+    )
+    k_slide: float = _real(0.0, "sliding tie stiffness, lbf/in² (0: G t / (2 h))", ge=0)
+    k_normal: float = _real(0.0, "normal tie stiffness, lbf/in² (0: 1000 k_slide)", ge=0)
+
+
 class BiasExtensionCase(_Model):
     """The bias-extension (uniaxial) test of the thesis (§3.2, §3.4; BRIEF §4)."""
 
@@ -626,6 +645,7 @@ class BiasExtensionCase(_Model):
     loading: LoadingConfig = Field(default_factory=LoadingConfig)
     solver: SolverConfig = Field(default_factory=SolverConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+    model: ModelConfig = Field(default_factory=ModelConfig)
 
     @model_validator(mode="after")
     def _thresholds(self) -> BiasExtensionCase:

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -112,12 +113,26 @@ class BiasExtension:
         params = case.medium_parameters()
         tw = case.tows
         section = TowSection(E=tw.E, width=tw.width, thickness=tw.thickness, shape=tw.section)
-        self.system = CoupledSystem(
-            self.preform,
-            lambda mesh: TransitionMedium(mesh, params),
-            section,
-            mip=case.solver.mip,
-        )
+        self.sliding = case.model.formulation == "sliding"
+        if self.sliding:
+            from ..solver.sliding import SlidingSystem
+
+            self.system = SlidingSystem(
+                self.preform,
+                lambda mesh: TransitionMedium(mesh, params),
+                section,
+                mip=case.solver.mip,
+                k_normal=case.model.k_normal or None,
+                k_slide=case.model.k_slide or None,
+                h=spec.hx,
+            )
+        else:
+            self.system = CoupledSystem(
+                self.preform,
+                lambda mesh: TransitionMedium(mesh, params),
+                section,
+                mip=case.solver.mip,
+            )
         self._make_bcs()
         options = {
             "snes_max_it": case.solver.max_iterations,
@@ -145,7 +160,26 @@ class BiasExtension:
             if tag == tags.CLAMP_RIGHT:
                 n_owned = V.dofmap.index_map.size_local
                 self._right_x = x[blocks < n_owned]
-        self.system.set_dirichlet(bcs)
+        if not self.sliding:
+            self.system.set_dirichlet(bcs)
+            return
+        # sliding tows: their ends are gripped by the clamps too, and they stay in plane
+        Vt = self.system.Vt
+        nt = Vt.dofmap.index_map.size_local + Vt.dofmap.index_map.num_ghosts
+        zt = 3 * np.arange(nt, dtype=np.int32) + 2
+        tow_bcs = [Dirichlet(zt, np.zeros(len(zt)), np.zeros(len(zt)))]
+        right_t = np.empty(0, np.int64)
+        for x0, sign in ((0.0, -1.0), (L, 1.0)):
+            blocks = fem.locate_dofs_geometrical(Vt, lambda X, x0=x0: np.isclose(X[0], x0))
+            bx, by = 3 * blocks, 3 * blocks + 1
+            tow_bcs.append(Dirichlet(bx, np.zeros(len(bx)), np.full(len(bx), sign * L / 2)))
+            tow_bcs.append(Dirichlet(by, np.zeros(len(by)), np.zeros(len(by))))
+            if sign > 0:
+                right_t = bx[blocks < Vt.dofmap.index_map.size_local]
+        self.system.set_dirichlet(bcs, tow_bcs)
+        self._right_x = np.concatenate(
+            [self.system.membrane_rows(self._right_x), self.system.tow_rows(right_t)]
+        )
 
     def _make_measures(self):
         from ..post.fiber_angle import fiber_angle_field
@@ -168,20 +202,56 @@ class BiasExtension:
             raise RuntimeError("no crossing in the central region")
 
     # -- measures -------------------------------------------------------------------------
+    def _tow_center_half_angle(self) -> float:
+        """Half angle between the mean current directions of the + and − tow segments
+        whose reference midpoints lie in the central region (sliding model: the tows are
+        no longer the quads' diagonals)."""
+        from ..post.measures import cell_node_positions
+
+        tm = self.preform.tows
+        n = tm.topology.index_map(1).size_local
+        X, x = cell_node_positions(tm, self.system.u_t)
+        X, x = X[:n], x[:n]
+        mid = X.mean(axis=1)[:, :2]
+        c = max(0.5, 1.5 * self.spec.hx, 1.5 * self.spec.hy)
+        centre = np.array([self.spec.length / 2, self.spec.width / 2])
+        near = np.all(np.abs(mid - centre) <= c, axis=1)
+        fam = np.zeros(len(X), np.int32)
+        fam[self.preform.tow_cells.indices[self.preform.tow_cells.indices < n]] = (
+            self.preform.tow_cells.values[self.preform.tow_cells.indices < n]
+        )
+        d = x[:, 1] - x[:, 0]
+        d *= np.sign(d[:, :1] + 1e-300)  # along +x
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        sums = []
+        for f in (tags.TOW_PLUS, tags.TOW_MINUS):
+            local = d[near & (fam == f)].sum(axis=0)
+            sums.append(self.comm.allreduce(local, op=MPI.SUM))
+        a, b = sums
+        cosang = a @ b / (np.linalg.norm(a) * np.linalg.norm(b))
+        return 0.5 * math.degrees(math.acos(max(-1.0, min(1.0, cosang))))
+
     def measures(self) -> dict[str, float]:
         comm = self.comm
         sys_ = self.system
         force = sys_.reaction(self._right_x)
         self._fiber_angle()
-        vals = self.angle.x.array[self._central]
-        s, n = comm.allreduce(float(vals.sum())), comm.allreduce(len(vals))
+        if self.sliding:
+            centre_half = self._tow_center_half_angle()
+        else:
+            vals = self.angle.x.array[self._central]
+            s, n = comm.allreduce(float(vals.sum())), comm.allreduce(len(vals))
+            centre_half = 0.5 * s / n
         mesh = self.preform.membrane
         n_local = mesh.topology.index_map(2).size_local
         cj = corner_jacobians(mesh, sys_.u)[:n_local]
-        sl = crossing_sliding(mesh, sys_.u)[:n_local]
+        if self.sliding:
+            sl = sys_.tie_sliding()  # distance slid along the tows (in)
+        else:
+            sl = crossing_sliding(mesh, sys_.u)[:n_local]
         return {
             "force": force,
-            "center_half_angle": 0.5 * s / n,
+            "center_half_angle": centre_half,
             "min_jacobian": comm.allreduce(float(cj.min()) if cj.size else np.inf, op=MPI.MIN),
             "min_qp_jacobian": comm.allreduce(sys_.medium.min_area_ratio(), op=MPI.MIN),
             "max_sliding": comm.allreduce(float(sl.max()) if sl.size else 0.0, op=MPI.MAX),
@@ -222,8 +292,7 @@ class BiasExtension:
             easy_iterations=case.solver.easy_iterations,
             milestones=list(ld.levels()),
         )
-        x = sys_.u.x.petsc_vec.duplicate()
-        x.set(0.0)
+        x = sys_.create_vector()
         u_n = x.copy()  # last converged
         u_nm1 = x.copy()  # the one before (for the secant predictor)
         load_nm1 = 0.0
@@ -250,8 +319,7 @@ class BiasExtension:
             ok, why = res.converged, f"Newton: {res.reason} after {res.iterations} iterations"
             suggested = None
             if ok:
-                x.copy(sys_.u.x.petsc_vec)
-                sys_.u.x.scatter_forward()
+                sys_.store(x)
                 ok, why, trial_cj = self._valid()
                 if not ok and trial_cj < last_min_cj:
                     # secant estimate of the load where the smallest corner area ratio
@@ -310,8 +378,7 @@ class BiasExtension:
             if on_step is not None:
                 on_step(row, ctl.is_milestone(target), res)
         # leave u at the last converged state
-        u_n.copy(sys_.u.x.petsc_vec)
-        sys_.u.x.scatter_forward()
+        sys_.store(u_n)
         return RunOutcome(
             status=status,
             reason=reason,

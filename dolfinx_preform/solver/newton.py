@@ -31,7 +31,7 @@ DEFAULT_OPTIONS: dict[str, object] = {
     "snes_atol": 1e-9,
     "snes_stol": 0.0,
     "snes_max_it": 30,
-    "snes_divergence_tolerance": -1.0,
+    "snes_divergence_tolerance": 1e300,  # off (-1 would mean "PETSc default" = 1e4)
     # PCREDISTRIBUTE drops the rows and columns of the Dirichlet dofs (identity rows) and
     # hands the rest to MUMPS LU with its automatic ordering choice; measured on the
     # thesis bias case (benchmarks/bias_extension.py): 68 ms per Newton iteration against

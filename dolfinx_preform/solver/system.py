@@ -119,6 +119,16 @@ class CoupledSystem:
         self._load = load
 
     # -- state ----------------------------------------------------------------------------
+    def create_vector(self) -> PETSc.Vec:
+        """A zero vector of the unknowns (the SNES solution layout)."""
+        x = self.u.x.petsc_vec.duplicate()
+        x.set(0.0)
+        return x
+
+    def store(self, x: PETSc.Vec):
+        """Make x the current state of the displacement functions."""
+        self._set_state(x)
+
     def _set_state(self, x: PETSc.Vec):
         x.copy(self.u.x.petsc_vec)
         self.u.x.scatter_forward()

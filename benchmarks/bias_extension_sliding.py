@@ -1,0 +1,96 @@
+"""Benchmark: how far the sliding-tow variant gets, and how its answer depends on the
+penalty k_normal and the sliding stiffness k_slide.
+
+    .venv/bin/python benchmarks/bias_extension_sliding.py [--cell 1/3] [--to 0.3]
+
+For each (k_slide, k_normal) it runs the bias-extension case with
+``model.formulation = "sliding"`` and reports status, the elongation reached, force and
+centre half angle at 20 / 25 / 30 %, Newton iterations and wall time; the thesis model
+on the same mesh is the first row. Written to benchmarks/results/bias_extension_sliding.json.
+Units: lbf, degrees, s; stiffnesses in lbf/in².
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from fractions import Fraction
+from pathlib import Path
+
+import dolfinx_solver  # noqa: F401
+import numpy as np
+from mpi4py import MPI
+
+from dolfinx_preform.cases.bias_extension import BiasExtension
+from dolfinx_preform.config import load_case
+
+comm = MPI.COMM_WORLD
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cell", default="1/3")
+    ap.add_argument("--to", type=float, default=0.3)
+    args = ap.parse_args()
+    h = float(Fraction(args.cell))
+    ks0 = 60.0 * 0.016 / (2 * h)  # the default G t / (2 h)
+    variants = [("thesis model", {"model.formulation": "thesis"})]
+    for ks, kn in (
+        (ks0, 2000 * ks0),
+        (ks0, 1000 * ks0),
+        (ks0, 4000 * ks0),
+        (ks0 / 2, 2000 * ks0 / 2),
+        (2 * ks0, 500 * ks0),
+    ):
+        variants.append(
+            (
+                f"sliding k_s={ks:.3g} k_n={kn:.4g}",
+                {"model.formulation": "sliding", "model.k_slide": ks, "model.k_normal": kn},
+            )
+        )
+    rows = []
+    for name, sets in variants:
+        overrides = [f"mesh.cell={h!r}", f"loading.max_elongation={args.to}"]
+        overrides += [f"{k}={v}" for k, v in sets.items()]
+        run = BiasExtension(load_case("bias-extension", overrides=overrides), comm)
+        t = time.perf_counter()
+        out = run.run()
+        wall = time.perf_counter() - t
+        e = np.array([r["elongation"] for r in out.history])
+        at = {}
+        for lev in (0.20, 0.25, 0.30):
+            k = np.flatnonzero(np.isclose(e, lev, atol=1e-12))
+            if k.size:
+                r = out.history[k[0]]
+                at[f"{lev:.2f}"] = {"force": r["force"], "angle": r["center_half_angle"]}
+        row = {
+            "variant": name,
+            "status": out.status,
+            "reason": out.reason,
+            "final_elongation": out.final_elongation,
+            "newton_iterations": out.newton_iterations,
+            "wall_s": wall,
+            "min_corner_jacobian": min(r["min_jacobian"] for r in out.history),
+            "at": at,
+        }
+        rows.append(row)
+        if comm.rank == 0:
+            vals = "  ".join(
+                f"{k}: {v['force']:.4g} lbf {v['angle']:.2f} deg" for k, v in at.items()
+            )
+            print(
+                f"{name:34s} {out.status:9s} {100 * out.final_elongation:6.2f} %  "
+                f"{out.newton_iterations:4d} its {wall:6.1f} s  {vals}",
+                flush=True,
+            )
+    if comm.rank == 0:
+        out_dir = Path(__file__).parent / "results"
+        out_dir.mkdir(exist_ok=True)
+        (out_dir / "bias_extension_sliding.json").write_text(
+            json.dumps({"cell": h, "to": args.to, "rows": rows}, indent=1)
+        )
+
+
+if __name__ == "__main__":
+    main()

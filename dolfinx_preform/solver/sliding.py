@@ -1,0 +1,276 @@
+"""Sliding tows: a lock-releasing variant of the coupled system.
+
+In the thesis model every membrane node *is* a tow node, so a crossing can slide only
+as far as its quad can shear (about h√2/2 before the quad turns non-convex), and the
+net of nearly inextensible tows locks (20.7 % for the 16 × 8 in bias specimen). Here the
+tows get their own displacement unknowns u_t and are tied to the membrane by a penalty
+that is stiff across the tow and soft along it: each membrane material point that sat
+on a tow stays on the tow's line but may slide along it,
+
+    Π_tie = ∫_tows ½ k_n |d − (d·t) t|² + ½ k_s (d·t)² dL₀,    d = w − u_t,
+
+with w = P u_s the membrane displacement at the tow nodes (the injection matrix of
+:mod:`..coupling`), t the current unit tangent of the tow segment, k_n the normal tie
+stiffness and k_s the sliding stiffness (lbf/in², per unit tow length). d·t is the
+distance the membrane has slid along the tow since the start.
+
+k_s is a model parameter (the inter-tow sliding resistance, to be calibrated like the
+medium's moduli); its default G·t_shell/(2h) is the transition medium's shear stiffness
+over a gap of two cells, i.e. of the order of what the thesis' shell shear charges for
+sliding, but without the one-quad bound. k_n is a penalty, default 1000·k_s. Measured
+(benchmarks/bias_extension_sliding.py, cell 1/3 in): with the defaults the run reaches
+30 % with every quad convex; stiffer penalties (2000·k_s, 4000·k_s) make Newton fail
+at 21.7 % and 19.4 %, so the answer's penalty dependence could not be measured there.
+On the thesis mesh (cell 1/6 in) the defaults reach 27.8 % with every quad convex
+(the thesis model stops at 19.3 %), where the zone-junction quads approach
+non-convexity again (smallest corner area ratio 0.016). The variant is experimental.
+
+Unknowns per rank: [membrane dofs owned | tow dofs owned]. Residual and Jacobian:
+
+    F_s = F_s^membrane + Pᵀ R_w,    F_t = R_t,
+    J = [[J_s + Pᵀ K_ww P, Pᵀ K_wt], [K_tw P, K_tt]]   (assembled as MatNest → AIJ).
+
+Units: lbf, in.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from .. import compat
+from ..coupling import injection_matrix
+from ..kinematics import truss_tangent
+from .system import JIT_OPTIONS, Dirichlet
+
+from petsc4py import PETSc  # isort: skip
+import dolfinx.fem as fem  # isort: skip
+import dolfinx.fem.petsc as fem_petsc  # isort: skip
+
+__all__ = ["SlidingSystem"]
+
+
+class SlidingSystem:
+    """Membrane + tows with their own unknowns, tied by a sliding penalty.
+
+    Same interface as :class:`.system.CoupledSystem` (residual, jacobian, create_vector,
+    store, set_dirichlet, apply_bc_values, reaction), with tow Dirichlet conditions too.
+    """
+
+    def __init__(
+        self, preform, medium_factory, tow_section, mip=True, k_normal=None, k_slide=None, h=None
+    ):
+        from ..materials.tow import TowLaw
+
+        self.preform = preform
+        comm = preform.comm
+        self.Vs = fem.functionspace(preform.membrane, ("Lagrange", 1, (3,)))
+        self.Vt = fem.functionspace(preform.tows, ("Lagrange", 1, (3,)))
+        self.u = fem.Function(self.Vs, name="displacement")
+        self.u_t = fem.Function(self.Vt, name="tow_displacement")
+        self.w = fem.Function(self.Vt, name="membrane_at_tows")
+        self.P = injection_matrix(self.Vt, self.Vs, preform.num_nodes)
+        self.medium = medium_factory(preform.membrane)
+        v, du = ufl.TestFunction(self.Vs), ufl.TrialFunction(self.Vs)
+        Fs = self.medium.residual(self.u, v)
+        self.Fs_form = fem.form(Fs, jit_options=JIT_OPTIONS)
+        self.Js_form = fem.form(ufl.derivative(Fs, self.u, du), jit_options=JIT_OPTIONS)
+        self.medium.make_commit(self.u)
+
+        # tie: stiffnesses in lbf/in² (force per unit tow length per unit offset)
+        p = self.medium.params
+        h = h if h is not None else 1.0 / 6.0
+        self.k_slide = float(k_slide if k_slide is not None else p.G * p.thickness / (2.0 * h))
+        self.k_normal = float(k_normal if k_normal is not None else 1e3 * self.k_slide)
+        self.tow = TowLaw(preform.tows, self.u_t, tow_section, mip=mip)
+        vt, dut = self.tow.v, self.tow.du
+        _, tc = truss_tangent(preform.tows, self.u_t)
+        t = tc / ufl.sqrt(ufl.dot(tc, tc))
+        d = self.w - self.u_t
+        dn = d - ufl.dot(d, t) * t
+        kn = fem.Constant(preform.tows, self.k_normal)
+        ks = fem.Constant(preform.tows, self.k_slide)
+        dx = self.tow.dx
+        self.tie_energy = (0.5 * kn * ufl.dot(dn, dn) + 0.5 * ks * ufl.dot(d, t) ** 2) * dx
+        self.slide = ufl.dot(d, t)  # sliding distance along the tow (in)
+        Rt = self.tow.residual_form + ufl.derivative(self.tie_energy, self.u_t, vt)
+        Rw = ufl.derivative(self.tie_energy, self.w, vt)
+        self.Rt_form = fem.form(Rt)
+        self.Rw_form = fem.form(Rw)
+        self.Ktt_form = fem.form(
+            self.tow.jacobian_form
+            + ufl.derivative(ufl.derivative(self.tie_energy, self.u_t, vt), self.u_t, dut)
+        )
+        self.Ktw_form = fem.form(ufl.derivative(Rt, self.w, dut))
+        self.Kwt_form = fem.form(ufl.derivative(Rw, self.u_t, dut))
+        self.Kww_form = fem.form(ufl.derivative(Rw, self.w, dut))
+
+        self.Fs = compat.create_vector(self.Vs, self.Fs_form)
+        self.Rt = compat.create_vector(self.Vt, self.Rt_form)
+        self.Rw = compat.create_vector(self.Vt, self.Rw_form)
+        self.Js = fem_petsc.create_matrix(self.Js_form)
+        self.K = {
+            k: fem_petsc.create_matrix(f)
+            for k, f in (
+                ("tt", self.Ktt_form),
+                ("tw", self.Ktw_form),
+                ("wt", self.Kwt_form),
+                ("ww", self.Kww_form),
+            )
+        }
+        self.ns = self.Vs.dofmap.index_map.size_local * 3
+        self.nt = self.Vt.dofmap.index_map.size_local * 3
+        offset = comm.exscan(self.ns + self.nt) or 0
+        self.is_s = PETSc.IS().createStride(self.ns, first=offset, step=1, comm=comm)
+        self.is_t = PETSc.IS().createStride(self.nt, first=offset + self.ns, step=1, comm=comm)
+        self._offset = offset
+        self.F = PETSc.Vec().createMPI((self.ns + self.nt, PETSc.DETERMINE), comm=comm)
+        self._blocks = None
+        self.J = None
+        self._assemble_blocks()  # first assembly fixes the sparsity of J
+        self.n_owned = self.ns
+        self.counts = {"residual": 0, "jacobian": 0}
+        self.timers = {"residual": 0.0, "jacobian": 0.0}
+        self.set_dirichlet([], [])
+        self._load = 0.0
+
+    # -- layout ---------------------------------------------------------------------------
+    def create_vector(self) -> PETSc.Vec:
+        x = self.F.duplicate()
+        x.set(0.0)
+        return x
+
+    def membrane_rows(self, dofs_local: np.ndarray) -> np.ndarray:
+        """Local rows of the unknown vector for owned local membrane dofs."""
+        return np.asarray(dofs_local, dtype=np.int64)
+
+    def tow_rows(self, dofs_local: np.ndarray) -> np.ndarray:
+        return self.ns + np.asarray(dofs_local, dtype=np.int64)
+
+    def store(self, x: PETSc.Vec):
+        xs = x.getSubVector(self.is_s)
+        xs.copy(self.u.x.petsc_vec)
+        x.restoreSubVector(self.is_s, xs)
+        xt = x.getSubVector(self.is_t)
+        xt.copy(self.u_t.x.petsc_vec)
+        x.restoreSubVector(self.is_t, xt)
+        self.u.x.scatter_forward()
+        self.u_t.x.scatter_forward()
+        self.P.mult(self.u.x.petsc_vec, self.w.x.petsc_vec)
+        self.w.x.scatter_forward()
+
+    # -- Dirichlet conditions -------------------------------------------------------------
+    def set_dirichlet(self, bcs: list[Dirichlet], tow_bcs: list[Dirichlet] = ()):
+        rows, offs, rates = [np.empty(0, np.int64)], [np.empty(0)], [np.empty(0)]
+        n_t_owned = self.nt
+        for group, limit, shift in ((bcs, self.ns, 0), (tow_bcs, n_t_owned, self.ns)):
+            for b in group:
+                own = b.dofs < limit
+                rows.append(b.dofs[own].astype(np.int64) + shift)
+                offs.append(b.offset[own])
+                rates.append(b.rate[own])
+        r, first = np.unique(np.concatenate(rows), return_index=True)
+        self._bc_rows = r.astype(np.int32)
+        self._bc_offset = np.concatenate(offs)[first]
+        self._bc_rate = np.concatenate(rates)[first]
+        self._bc_rows_global = (self._bc_rows + self._offset).astype(PETSc.IntType)
+
+    def apply_bc_values(self, x: PETSc.Vec, load: float):
+        x.array[self._bc_rows] = self._bc_offset + load * self._bc_rate
+        self._load = load
+
+    # -- assembly -------------------------------------------------------------------------
+    def assemble_unconstrained_residual(self, x: PETSc.Vec, F: PETSc.Vec):
+        self.store(x)
+        for vec, form in (
+            (self.Fs, self.Fs_form),
+            (self.Rt, self.Rt_form),
+            (self.Rw, self.Rw_form),
+        ):
+            with vec.localForm() as fl:
+                fl.set(0.0)
+            fem_petsc.assemble_vector(vec, form)
+            vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self.P.multTransposeAdd(self.Rw, self.Fs, self.Fs)
+        F.array[: self.ns] = self.Fs.array_r[: self.ns]
+        F.array[self.ns :] = self.Rt.array_r[: self.nt]
+
+    def residual(self, snes, x, F):
+        t0 = time.perf_counter()
+        self.counts["residual"] += 1
+        self.assemble_unconstrained_residual(x, F)
+        g = self._bc_offset + self._load * self._bc_rate
+        F.array[self._bc_rows] = x.array_r[self._bc_rows] - g
+        self.timers["residual"] += time.perf_counter() - t0
+
+    def _assemble_blocks(self):
+        self.Js.zeroEntries()
+        fem_petsc.assemble_matrix(self.Js, self.Js_form)
+        self.Js.assemble()
+        for key, form in (
+            ("tt", self.Ktt_form),
+            ("tw", self.Ktw_form),
+            ("wt", self.Kwt_form),
+            ("ww", self.Kww_form),
+        ):
+            K = self.K[key]
+            K.zeroEntries()
+            fem_petsc.assemble_matrix(K, form)
+            K.assemble()
+        P = self.P
+        if self._blocks is None:
+            self._PtKP = self.K["ww"].ptap(P)
+            self._PtKwt = P.transposeMatMult(self.K["wt"])
+            self._KtwP = self.K["tw"].matMult(P)
+        else:
+            self.K["ww"].ptap(P, result=self._PtKP)
+            P.transposeMatMult(self.K["wt"], result=self._PtKwt)
+            self.K["tw"].matMult(P, result=self._KtwP)
+        self.Js.axpy(1.0, self._PtKP, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        if self._blocks is None:
+            self._blocks = PETSc.Mat().createNest(
+                [[self.Js, self._PtKwt], [self._KtwP, self.K["tt"]]],
+                isrows=[self.is_s, self.is_t],
+                iscols=[self.is_s, self.is_t],
+                comm=self.preform.comm,
+            )
+            # (convert() without ``out`` would convert the nest itself, in place)
+            self.J = self._blocks.convert("aij", out=PETSc.Mat())
+        else:
+            self._blocks.assemble()
+            self._blocks.convert("aij", out=self.J)
+
+    def jacobian(self, snes, x, J, Jp):
+        t0 = time.perf_counter()
+        self.counts["jacobian"] += 1
+        self.store(x)
+        self.tow.update_tangent_force()
+        self._assemble_blocks()
+        J.zeroRowsColumns(self._bc_rows_global, diag=1.0)
+        self.timers["jacobian"] += time.perf_counter() - t0
+
+    # -- measures -------------------------------------------------------------------------
+    def tie_sliding(self) -> np.ndarray:
+        """|d·t| per owned tow cell (in): how far the membrane slid along each segment."""
+        if not hasattr(self, "_slide_fn"):
+            D0 = fem.functionspace(self.preform.tows, ("DG", 0))
+            pts = D0.element.interpolation_points
+            pts = pts() if callable(pts) else pts
+            self._slide_fn = fem.Function(D0)
+            self._slide_expr = fem.Expression(abs(self.slide), pts)
+        self._slide_fn.interpolate(self._slide_expr)
+        n = self.preform.tows.topology.index_map(1).size_local
+        return self._slide_fn.x.array[:n]
+
+    def reaction(self, rows_local: np.ndarray) -> float:
+        x = self.create_vector()
+        x.array[:] = 0.0
+        # the current state is in the functions: rebuild x from them
+        x.array[: self.ns] = self.u.x.array[: self.ns]
+        x.array[self.ns :] = self.u_t.x.array[: self.nt]
+        F = self.create_vector()
+        self.assemble_unconstrained_residual(x, F)
+        return self.preform.comm.allreduce(float(F.array_r[rows_local].sum()), op=MPI.SUM)

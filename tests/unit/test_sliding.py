@@ -1,0 +1,60 @@
+"""Sliding tows (the lock-releasing variant): consistent tangent, and it passes the
+thesis model's kinematic limit."""
+
+import math
+
+import numpy as np
+
+from dolfinx_preform.cases.bias_extension import BiasExtension
+from dolfinx_preform.config import load_case
+
+
+def _case(**sets):
+    base = {"model.formulation": "sliding", "mesh.cell": "2/3"}
+    return load_case("bias-extension", overrides=[f"{k}={v}" for k, v in (base | sets).items()])
+
+
+def test_sliding_jacobian_is_the_derivative_of_the_residual(comm):
+    """Taylor test on the monolithic [membrane | tow] system (exact tangent, MIP off)."""
+    run = BiasExtension(_case(**{"solver.mip": "false"}), comm)
+    s = run.system
+    s.set_dirichlet([], [])
+    rng = np.random.default_rng(comm.rank)
+    x = s.create_vector()
+    x.array[:] = rng.standard_normal(x.array.size) * 1e-3
+    F0 = x.duplicate()
+    s.residual(None, x, F0)
+    s.jacobian(None, x, s.J, s.J)
+    d = x.duplicate()
+    d.array[:] = rng.standard_normal(d.array.size) * 1e-3
+    Jd = x.duplicate()
+    s.J.mult(d, Jd)
+    rem = []
+    for e in (1e-2, 1e-3, 1e-4):
+        xe = x.copy()
+        xe.axpy(e, d)
+        Fe = x.duplicate()
+        s.residual(None, xe, Fe)
+        rem.append((Fe - F0 - e * Jd).norm())
+    rates = [math.log10(rem[i] / rem[i + 1]) for i in range(2)]
+    assert min(rates) > 1.95, (rem, rates)
+
+
+def test_sliding_run_before_jamming_agrees_with_the_thesis_model(comm):
+    """To 15 % (cell 2/3 in), the sliding variant converges with every quad convex, its
+    centre angle stays within 1° of the thesis model's and the tows slide along the
+    membrane (measured: 34.01° against 33.28° at 10 %; 0.11 in slid along a tow at 15 %).
+
+    Measured beyond (benchmarks/bias_extension_sliding.py, not tested here): at cell
+    1/3 in it reaches 30 % with every quad convex with the default penalty, but Newton
+    fails at 21.7 % with twice the penalty; at cell 1/6 in it reaches 27.8 % (the thesis
+    model: 19.3 %). The variant is experimental."""
+    sets = {"loading.max_elongation": 0.15}
+    sliding = BiasExtension(_case(**sets), comm).run()
+    thesis = BiasExtension(_case(**sets, **{"model.formulation": "thesis"}), comm).run()
+    assert sliding.status == "completed", sliding.reason
+    assert all(r["min_jacobian"] > 0 for r in sliding.history)
+    a_s = {round(r["elongation"], 6): r["center_half_angle"] for r in sliding.history}
+    a_t = {round(r["elongation"], 6): r["center_half_angle"] for r in thesis.history}
+    assert abs(a_s[0.1] - a_t[0.1]) < 1.0
+    assert sliding.history[-1]["max_sliding"] > 0.0
