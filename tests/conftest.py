@@ -1,15 +1,18 @@
 """Shared fixtures. Tests run serially and under ``mpiexec -n 2`` (scripts/pytest_mpi.py)."""
 
 import gc
+import math
 import shutil
 import tempfile
 from pathlib import Path
 
 import dolfinx_solver  # noqa: F401  (MPI ahead of the compiled bindings)
+import numpy as np
 import pytest
 from hypothesis import settings
 from mpi4py import MPI
 
+from dolfinx_preform import compat
 from dolfinx_preform.geometry import CheckerboardSpec, write_checkerboard_msh
 
 REPO = Path(__file__).resolve().parents[1]
@@ -38,6 +41,35 @@ def shared_tmp():
     comm.barrier()
     if comm.rank == 0:
         shutil.rmtree(path, ignore_errors=True)
+
+
+def taylor_rates(system, x, d, steps=(1e-2, 1e-3, 1e-4)):
+    """Remainders |F(x + e d) - F(x) - e J(x) d| and their decay per decade of e.
+
+    A consistent tangent gives rates of 2 (100x per decade).
+    """
+    F0 = x.duplicate()
+    system.residual(None, x, F0)
+    system.jacobian(None, x, system.J, system.J)
+    Jd = x.duplicate()
+    system.J.mult(d, Jd)
+    rem = []
+    for e in steps:
+        xe = x.copy()
+        xe.axpy(e, d)
+        Fe = x.duplicate()
+        system.residual(None, xe, Fe)
+        rem.append((Fe - F0 - e * Jd).norm())
+    return rem, [math.log10(rem[i] / rem[i + 1]) for i in range(len(rem) - 1)]
+
+
+def one_quad_mesh(comm):
+    """The unit square as one quadrilateral in 3D (all on rank 0)."""
+    x = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+    cells = np.array([[0, 1, 2, 3]], dtype=np.int64)
+    if comm.rank != 0:
+        x, cells = np.empty((0, 3)), np.empty((0, 4), np.int64)
+    return compat.create_mesh(comm, cells, x, compat.coordinate_element(3))
 
 
 def serial_only():

@@ -13,13 +13,7 @@ from dolfinx_preform.kinematics import (
     truss_strain,
 )
 
-
-def _one_quad(comm):
-    x = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
-    cells = np.array([[0, 1, 2, 3]], dtype=np.int64)
-    if comm.rank != 0:
-        x, cells = np.empty((0, 3)), np.empty((0, 4), np.int64)
-    return compat.create_mesh(comm, cells, x, compat.coordinate_element(3))
+from ..conftest import one_quad_mesh
 
 
 def _eval_at_centre(mesh, expr, shape):
@@ -40,7 +34,7 @@ CASES = [
 
 @pytest.mark.parametrize("A", CASES)
 def test_hencky_closed_form_matches_matrix_log(comm, A):
-    mesh = _one_quad(comm)
+    mesh = one_quad_mesh(comm)
     V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
     u = fem.Function(V)
     u.interpolate(lambda x: (A - np.eye(3)) @ x)
@@ -71,7 +65,7 @@ def test_truss_strain_is_exact_under_rotation(comm):
 
 
 def test_frame_is_orthonormal_and_along_x(comm):
-    mesh = _one_quad(comm)
+    mesh = one_quad_mesh(comm)
     A = _eval_at_centre(mesh, membrane_frame(mesh), (3, 2))
     if A.size:
         np.testing.assert_allclose(A[0], [[1, 0], [0, 1], [0, 0]], atol=1e-15)

@@ -1,12 +1,12 @@
 """Sliding tows (the lock-releasing variant): consistent tangent, and it passes the
 thesis model's kinematic limit."""
 
-import math
-
 import numpy as np
 
 from dolfinx_preform.cases.bias_extension import BiasExtension
 from dolfinx_preform.config import load_case
+
+from ..conftest import taylor_rates
 
 
 def _case(**sets):
@@ -22,21 +22,9 @@ def test_sliding_jacobian_is_the_derivative_of_the_residual(comm):
     rng = np.random.default_rng(comm.rank)
     x = s.create_vector()
     x.array[:] = rng.standard_normal(x.array.size) * 1e-3
-    F0 = x.duplicate()
-    s.residual(None, x, F0)
-    s.jacobian(None, x, s.J, s.J)
     d = x.duplicate()
     d.array[:] = rng.standard_normal(d.array.size) * 1e-3
-    Jd = x.duplicate()
-    s.J.mult(d, Jd)
-    rem = []
-    for e in (1e-2, 1e-3, 1e-4):
-        xe = x.copy()
-        xe.axpy(e, d)
-        Fe = x.duplicate()
-        s.residual(None, xe, Fe)
-        rem.append((Fe - F0 - e * Jd).norm())
-    rates = [math.log10(rem[i] / rem[i + 1]) for i in range(2)]
+    rem, rates = taylor_rates(s, x, d)
     assert min(rates) > 1.95, (rem, rates)
 
 

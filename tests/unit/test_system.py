@@ -12,6 +12,8 @@ from dolfinx_preform.materials.transition_medium import TransitionMedium
 from dolfinx_preform.mesh import load_preform
 from dolfinx_preform.solver.system import CoupledSystem
 
+from ..conftest import taylor_rates
+
 
 def _system(comm, mip, tow_E=10.0e6):
     with gmsh_session():
@@ -39,21 +41,9 @@ def test_jacobian_is_the_derivative_of_the_residual(comm):
     """Taylor test: |F(x + e d) - F(x) - e J d| = O(e^2) (exact tangent, MIP off)."""
     system = _system(comm, mip=False)
     x = _deformed_state(system)
-    F0 = x.duplicate()
-    system.residual(None, x, F0)
-    system.jacobian(None, x, system.J, system.J)
     d = x.duplicate()
     d.array[:] = np.random.default_rng(comm.rank).standard_normal(d.array.size) * 1e-3
-    Jd = x.duplicate()
-    system.J.mult(d, Jd)
-    rem = []
-    for e in (1e-2, 1e-3, 1e-4):
-        xe = x.copy()
-        xe.axpy(e, d)
-        Fe = x.duplicate()
-        system.residual(None, xe, Fe)
-        rem.append((Fe - F0 - e * Jd).norm())
-    rates = [math.log10(rem[i] / rem[i + 1]) for i in range(2)]
+    rem, rates = taylor_rates(system, x, d)
     assert min(rates) > 1.95, (rem, rates)  # second order: 100x per decade
 
 

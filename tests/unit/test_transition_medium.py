@@ -5,17 +5,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from dolfinx_preform import compat
 from dolfinx_preform.materials.reference import TransitionMediumParameters, drive
 from dolfinx_preform.materials.transition_medium import TransitionMedium
 
-
-def _one_quad(comm):
-    x = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
-    cells = np.array([[0, 1, 2, 3]], dtype=np.int64)
-    if comm.rank != 0:
-        x, cells = np.empty((0, 3)), np.empty((0, 4), np.int64)
-    return compat.create_mesh(comm, cells, x, compat.coordinate_element(3))
+from ..conftest import one_quad_mesh
 
 
 def _path(n):
@@ -40,7 +33,7 @@ def _hencky_voigt(A):
 @pytest.mark.parametrize("n", [200, 800])
 def test_law_matches_reference_driver_through_three_stages(comm, n):
     p = TransitionMediumParameters()
-    mesh = _one_quad(comm)
+    mesh = one_quad_mesh(comm)
     law = TransitionMedium(mesh, p)
     V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
     u = fem.Function(V)
@@ -78,7 +71,7 @@ def test_law_matches_reference_driver_through_three_stages(comm, n):
 
 
 def test_trial_stress_is_not_committed(comm):
-    mesh = _one_quad(comm)
+    mesh = one_quad_mesh(comm)
     law = TransitionMedium(mesh)
     V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
     u = fem.Function(V)
