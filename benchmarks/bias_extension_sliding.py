@@ -1,7 +1,7 @@
 """Benchmark: how far the sliding-tow variant gets, and how its answer depends on the
 penalty k_normal and the sliding stiffness k_slide.
 
-    .venv/bin/python benchmarks/bias_extension_sliding.py [--cell 1/3] [--to 0.3]
+    .venv/bin/python benchmarks/bias_extension_sliding.py [--cell 1/6] [--to 0.3]
 
 For each (k_slide, k_normal) it runs the bias-extension case with
 ``model.formulation = "sliding"`` and reports status, the elongation reached, force and
@@ -24,25 +24,20 @@ from mpi4py import MPI
 
 from dolfinx_preform.cases.bias_extension import BiasExtension
 from dolfinx_preform.config import load_case
+from dolfinx_preform.solver.sliding import DEFAULT_K_SLIDE
 
 comm = MPI.COMM_WORLD
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--cell", default="1/3")
+    ap.add_argument("--cell", default="1/6")
     ap.add_argument("--to", type=float, default=0.3)
     args = ap.parse_args()
     h = float(Fraction(args.cell))
-    ks0 = 60.0 * 0.016 / (2 * h)  # the default G t / (2 h)
+    ks0 = DEFAULT_K_SLIDE
     variants = [("thesis model", {"model.formulation": "thesis"})]
-    for ks, kn in (
-        (ks0, 2000 * ks0),
-        (ks0, 1000 * ks0),
-        (ks0, 4000 * ks0),
-        (ks0 / 2, 2000 * ks0 / 2),
-        (2 * ks0, 500 * ks0),
-    ):
+    for ks, kn in ((ks0, 1000 * ks0), (ks0, 500 * ks0), (ks0, 2000 * ks0), (ks0 / 2, 500 * ks0)):
         variants.append(
             (
                 f"sliding k_s={ks:.3g} k_n={kn:.4g}",

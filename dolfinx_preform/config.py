@@ -567,7 +567,11 @@ class SolverConfig(_Model):
     atol: float = _real(1e-9, "absolute residual tolerance, lbf", gt=0)
     mip: bool = _flag(True, "mixed-integration-point tow tangent")
     min_qp_jacobian: float = _real(
-        0.01, "smallest ratio det J / det J0 at a shell quadrature point", gt=0, lt=1
+        0.01,
+        "smallest area ratio J at a shell quadrature point (>= 1e-4: the Hencky strain's "
+        "floor of det C is J = 1e-4)",
+        ge=1e-4,
+        lt=1,
     )
     growth: float = _real(1.5, "step growth factor after an easy step", gt=1)
     cutback: float = _real(0.5, "step factor after a failed step", gt=0, lt=1)
@@ -623,7 +627,7 @@ class ModelConfig(_Model):
     across the tow (``k_normal``) and soft along it (``k_slide``), so crossings can slide
     further than one quad allows (see ``dolfinx_preform.solver.sliding``). Stiffnesses in
     lbf/in² (force per unit tow length per unit offset); 0 means the default: k_slide =
-    G · t / (2 h) (the medium's shear stiffness over two cells), k_normal = 1000 · k_slide.
+    1.44 (G · t over a 2/3 in gap, mesh-independent), k_normal = 1000 · k_slide.
     """
 
     _section: ClassVar[str] = "model"
@@ -631,7 +635,7 @@ class ModelConfig(_Model):
     formulation: Literal["thesis", "sliding"] = Field(
         "thesis", description="the thesis' shared-node model or sliding tows"
     )
-    k_slide: float = _real(0.0, "sliding tie stiffness, lbf/in² (0: G t / (2 h))", ge=0)
+    k_slide: float = _real(0.0, "sliding tie stiffness, lbf/in² (0: 1.44)", ge=0)
     k_normal: float = _real(0.0, "normal tie stiffness, lbf/in² (0: 1000 k_slide)", ge=0)
 
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 import ufl
 
 __all__ = [
+    "DET_FLOOR",
     "SERIES_LIMIT",
     "deformation_gradient",
     "hencky_strain",
@@ -42,6 +43,9 @@ __all__ = [
     "truss_strain",
     "truss_tangent",
 ]
+
+#: Floor of det C inside the Hencky strain (area ratio J = 1e-4).
+DET_FLOOR = 1e-8
 
 #: Below this s = 1 − det C / m² the series of atanh(√s)/√s is used (error < s⁵/11).
 SERIES_LIMIT = 1e-3
@@ -83,10 +87,16 @@ def _g(s):
 
 
 def hencky_strain(C):
-    """E = ½ ln C for a 2 × 2 SPD UFL tensor C (closed form, see the module docstring)."""
+    """E = ½ ln C for a 2 × 2 SPD UFL tensor C (closed form, see the module docstring).
+
+    det C is floored at ``DET_FLOOR`` (J = 1e-4) and s kept below 1, so that a Newton
+    iterate that folds an element (J ≤ 0, where the log strain does not exist) still gets
+    a finite residual and can recover; no admissible state is affected, since a
+    converged step with J < ``solver.min_qp_jacobian`` (≥ 1e-4) is rejected anyway.
+    """
     m = 0.5 * ufl.tr(C)
-    det = ufl.det(C)
-    s = 1.0 - det / m**2
+    det = ufl.max_value(ufl.det(C), DET_FLOOR)
+    s = ufl.min_value(1.0 - det / m**2, 1.0 - 1e-12)
     beta = _g(s) / m
     ln_c = (0.5 * ufl.ln(det) - beta * m) * ufl.Identity(2) + beta * C
     return 0.5 * ln_c

@@ -124,7 +124,6 @@ class BiasExtension:
                 mip=case.solver.mip,
                 k_normal=case.model.k_normal or None,
                 k_slide=case.model.k_slide or None,
-                h=spec.hx,
             )
         else:
             self.system = CoupledSystem(

@@ -14,16 +14,12 @@ with w = P u_s the membrane displacement at the tow nodes (the injection matrix 
 stiffness and k_s the sliding stiffness (lbf/in², per unit tow length). d·t is the
 distance the membrane has slid along the tow since the start.
 
-k_s is a model parameter (the inter-tow sliding resistance, to be calibrated like the
-medium's moduli); its default G·t_shell/(2h) is the transition medium's shear stiffness
-over a gap of two cells, i.e. of the order of what the thesis' shell shear charges for
-sliding, but without the one-quad bound. k_n is a penalty, default 1000·k_s. Measured
-(benchmarks/bias_extension_sliding.py, cell 1/3 in): with the defaults the run reaches
-30 % with every quad convex; stiffer penalties (2000·k_s, 4000·k_s) make Newton fail
-at 21.7 % and 19.4 %, so the answer's penalty dependence could not be measured there.
-On the thesis mesh (cell 1/6 in) the defaults reach 27.8 % with every quad convex
-(the thesis model stops at 19.3 %), where the zone-junction quads approach
-non-convexity again (smallest corner area ratio 0.016). The variant is experimental.
+k_s is a model parameter (the inter-tow sliding resistance per unit tow length, to be
+calibrated like the medium's moduli; it must not depend on the mesh), default
+``DEFAULT_K_SLIDE`` = 1.44 lbf/in², the transition medium's shear stiffness G·t over a
+gap of 2/3 in. k_n is a penalty, default 1000·k_s; the run reports its effect on the
+answer (benchmarks/bias_extension_sliding.py). The variant is experimental: Newton fails
+earlier with much stiffer penalties.
 
 Unknowns per rank: [membrane dofs owned | tow dofs owned]. Residual and Jacobian:
 
@@ -50,7 +46,12 @@ from petsc4py import PETSc  # isort: skip
 import dolfinx.fem as fem  # isort: skip
 import dolfinx.fem.petsc as fem_petsc  # isort: skip
 
-__all__ = ["SlidingSystem"]
+__all__ = ["DEFAULT_K_SLIDE", "SlidingSystem"]
+
+#: Sliding stiffness per unit tow length (lbf/in²): the medium's G·t over a 2/3 in gap
+#: (60 psi · 0.016 in / (2/3 in)). A material parameter, independent of the mesh; with it
+#: the thesis specimen reaches the experiment's 30 % (benchmarks/bias_extension_sliding.py).
+DEFAULT_K_SLIDE = 60.0 * 0.016 / (2.0 / 3.0)
 
 
 class SlidingSystem:
@@ -61,7 +62,7 @@ class SlidingSystem:
     """
 
     def __init__(
-        self, preform, medium_factory, tow_section, mip=True, k_normal=None, k_slide=None, h=None
+        self, preform, medium_factory, tow_section, mip=True, k_normal=None, k_slide=None
     ):
         from ..materials.tow import TowLaw
 
@@ -81,9 +82,7 @@ class SlidingSystem:
         self.medium.make_commit(self.u)
 
         # tie: stiffnesses in lbf/in² (force per unit tow length per unit offset)
-        p = self.medium.params
-        h = h if h is not None else 1.0 / 6.0
-        self.k_slide = float(k_slide if k_slide is not None else p.G * p.thickness / (2.0 * h))
+        self.k_slide = float(k_slide if k_slide is not None else DEFAULT_K_SLIDE)
         self.k_normal = float(k_normal if k_normal is not None else 1e3 * self.k_slide)
         self.tow = TowLaw(preform.tows, self.u_t, tow_section, mip=mip)
         vt, dut = self.tow.v, self.tow.du

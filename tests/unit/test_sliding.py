@@ -31,12 +31,12 @@ def test_sliding_jacobian_is_the_derivative_of_the_residual(comm):
 def test_sliding_run_before_jamming_agrees_with_the_thesis_model(comm):
     """To 15 % (cell 2/3 in), the sliding variant converges with every quad convex, its
     centre angle stays within 1° of the thesis model's and the tows slide along the
-    membrane (measured: 34.01° against 33.28° at 10 %; 0.11 in slid along a tow at 15 %).
+    membrane (measured: 33.70° against 33.28° at 10 %; 0.07 in slid along a tow at 15 %).
 
-    Measured beyond (benchmarks/bias_extension_sliding.py, not tested here): at cell
-    1/3 in it reaches 30 % with every quad convex with the default penalty, but Newton
-    fails at 21.7 % with twice the penalty; at cell 1/6 in it reaches 27.8 % (the thesis
-    model: 19.3 %). The variant is experimental."""
+    Measured beyond (benchmarks/bias_extension_sliding.py, not tested here): on the
+    thesis mesh (cell 1/6 in) the defaults reach 30 % with every quad convex (the thesis
+    model stops at 19.3 %); half the penalty changes force by up to 4.8 % and the angle by
+    up to 0.56°, twice the penalty makes Newton fail at 22.6 %. Experimental."""
     sets = {"loading.max_elongation": 0.15}
     sliding = BiasExtension(_case(**sets), comm).run()
     thesis = BiasExtension(_case(**sets, **{"model.formulation": "thesis"}), comm).run()
