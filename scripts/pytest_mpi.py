@@ -25,7 +25,9 @@ def main() -> int:
         sys.stderr.flush()
         os.dup2(fd, 1)
         os.dup2(fd, 2)
-    rc = int(pytest.main(sys.argv[1:]))
+    # one pytest temporary root per rank: the ranks would race cleaning a shared one
+    base = os.path.join(tempfile.gettempdir(), f"pytest-mpi-rank{comm.rank}")
+    rc = int(pytest.main([*sys.argv[1:], f"--basetemp={base}"]))
     codes = comm.gather(rc, root=0)
     logs = comm.gather(log, root=0)
     if comm.rank == 0:
