@@ -78,6 +78,9 @@ HISTORY_COLUMNS = [
     "wall_time",
 ]
 
+#: Re-solves of a step after its points changed stage (the stage follows the end strain).
+MAX_STAGE_PASSES = 4
+
 #: Below this smallest corner area ratio a quad counts as at the kinematic limit when the
 #: load can no longer be advanced (it is about to turn non-convex).
 LIMIT_JACOBIAN = 0.1
@@ -313,9 +316,24 @@ class BiasExtension:
                 x.axpy((target - ctl.load) / (ctl.load - load_nm1), u_n - u_nm1)
             sys_.apply_bc_values(x, target)
             sys_.tow.start_step()
+            sys_.medium.reset_step_stage()
             res = self.newton.solve(x)
             total_its += res.iterations
             ok, why = res.converged, f"Newton: {res.reason} after {res.iterations} iterations"
+            # the increment's stage from its end strain (the subroutine's rule): re-solve
+            # while points change stage
+            for _ in range(MAX_STAGE_PASSES):
+                if not ok:
+                    break
+                sys_.store(x)
+                if self.comm.allreduce(sys_.medium.update_step_stage()) == 0:
+                    break
+                sys_.tow.start_step()
+                again = self.newton.solve(x)
+                total_its += again.iterations
+                res.iterations += again.iterations
+                ok = again.converged
+                why = f"Newton (stage update): {again.reason} after {again.iterations} iterations"
             suggested = None
             if ok:
                 sys_.store(x)

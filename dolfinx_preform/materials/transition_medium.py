@@ -10,10 +10,14 @@ quadrature point of the membrane:
   :mod:`..kinematics` for why), Voigt ``[E₁₁, E₂₂, 2E₁₂]``;
 * the converged state of the last step holds the strain Eₙ, the stress σₙ and the stage
   kₙ (quadrature functions);
-* during Newton the *trial* stress is σ = σₙ + C(kₙ) : (E(u) − Eₙ), the stage taken from
-  the last converged state ("stage lag": the residual stays smooth inside a step; the
-  reference subroutine picks the stage from the updated strain, the difference is one
-  increment's worth of modulus jump and vanishes with the step size);
+* during Newton the *trial* stress is σ = σₙ + C(k) : (E(u) − Eₙ) with the increment's
+  stage k fixed, so the residual stays smooth inside a solve; k starts as the last
+  converged stage kₙ and, after a converged solve, :meth:`update_step_stage` takes it
+  from the new transverse strain, as the subroutine does (it picks the stage from the
+  updated ``hisv(2)``), and the load loop solves again until no point changes stage
+  (without that "stage lag" the force past jamming carried a first-order step-size
+  error: 5 % at 20 % elongation with the default steps, measured by the explicit
+  solver's comparison);
 * after a converged step, :meth:`TransitionMedium.commit` stores E, σ and the stage of
   the new transverse strain E₂₂ (the subroutine's ``hisv(2)``, which for these
   monotonic, coaxial paths equals the log strain; the real history is in σ).
@@ -113,7 +117,11 @@ class TransitionMedium:
 
     # -- state ---------------------------------------------------------------------------
     def _refresh_moduli(self):
-        stage = np.rint(self.stage_n.x.array).astype(int)
+        self._set_moduli(self.stage_n.x.array)
+        self._step_stage = np.rint(self.stage_n.x.array).astype(int)
+
+    def _set_moduli(self, stage):
+        stage = np.rint(stage).astype(int)
         E = np.choose(stage - 1, [self.params.E1, self.params.E2, self.params.E3])
         nu = np.choose(stage - 1, [self.params.nu1, self.params.nu2, self.params.nu3])
         # plane-stress Hooke: E/(1−ν²) [[1, ν], [ν, 1]] (reference.plane_stress_stiffness)
@@ -139,6 +147,25 @@ class TransitionMedium:
         e_yy = self.strain_n.x.array.reshape(-1, 3)[:, 1]
         self.stage_n.x.array[:] = stage_of(e_yy, self.params)
         self._refresh_moduli()
+
+    def reset_step_stage(self):
+        """The increment's stage back to the converged one (start of every attempt)."""
+        self._refresh_moduli()
+
+    def update_step_stage(self) -> int:
+        """Take the increment's stage from the current (trial) transverse strain.
+
+        As the subroutine does, which picks the stage from the *updated* ``hisv(2)``;
+        the load loop re-solves the step until no point changes stage. Returns how many
+        of this rank's points changed.
+        """
+        self._tmp3.interpolate(self._e_strain)
+        new = stage_of(self._tmp3.x.array.reshape(-1, 3)[:, 1], self.params)
+        changed = int(np.count_nonzero(new != self._step_stage))
+        if changed:
+            self._step_stage = np.asarray(new, dtype=int)
+            self._set_moduli(self._step_stage)
+        return changed
 
     def min_area_ratio(self) -> float:
         """Smallest J at this rank's quadrature points for the current u (local)."""

@@ -61,9 +61,7 @@ class SlidingSystem:
     store, set_dirichlet, apply_bc_values, reaction), with tow Dirichlet conditions too.
     """
 
-    def __init__(
-        self, preform, medium_factory, tow_section, mip=True, k_normal=None, k_slide=None
-    ):
+    def __init__(self, preform, medium_factory, tow_section, mip=True, k_normal=None, k_slide=None):
         from ..materials.tow import TowLaw
 
         self.preform = preform
