@@ -573,6 +573,12 @@ class SolverConfig(_Model):
         ge=1e-4,
         lt=1,
     )
+    stage_passes: int = _integer(
+        4,
+        "re-solves of a step while points change stage (the stage follows the end strain, "
+        "as in the subroutine; 0: the stage lags one step)",
+        ge=0,
+    )
     growth: float = _real(1.5, "step growth factor after an easy step", gt=1)
     cutback: float = _real(0.5, "step factor after a failed step", gt=0, lt=1)
     easy_iterations: int = _integer(

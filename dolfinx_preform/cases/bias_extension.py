@@ -78,9 +78,6 @@ HISTORY_COLUMNS = [
     "wall_time",
 ]
 
-#: Re-solves of a step after its points changed stage (the stage follows the end strain).
-MAX_STAGE_PASSES = 4
-
 #: Below this smallest corner area ratio a quad counts as at the kinematic limit when the
 #: load can no longer be advanced (it is about to turn non-convex).
 LIMIT_JACOBIAN = 0.1
@@ -322,7 +319,7 @@ class BiasExtension:
             ok, why = res.converged, f"Newton: {res.reason} after {res.iterations} iterations"
             # the increment's stage from its end strain (the subroutine's rule): re-solve
             # while points change stage
-            for _ in range(MAX_STAGE_PASSES):
+            for _ in range(case.solver.stage_passes):
                 if not ok:
                     break
                 sys_.store(x)

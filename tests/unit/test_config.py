@@ -89,6 +89,7 @@ def test_defaults_are_the_thesis_bias_extension_case():
     s = c.solver
     assert (s.max_iterations, s.rtol, s.atol, s.mip) == (30, 1e-9, 1e-9, True)
     assert (s.min_qp_jacobian, s.growth, s.cutback, s.easy_iterations) == (0.01, 1.5, 0.5, 5)
+    assert s.stage_passes == 4
     assert s.petsc_options == {}
     o = c.output
     assert (o.fields, o.plots, o.field_format, o.every) == (True, True, "vtx", 1)
