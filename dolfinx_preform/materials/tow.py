@@ -68,8 +68,18 @@ class TowSection:
 class TowLaw:
     """Truss forms on the tow mesh for displacement ``u`` (P1 vector on the tow mesh)."""
 
-    def __init__(self, mesh, u: fem.Function, section: TowSection | None = None, mip=True):
+    def __init__(
+        self,
+        mesh,
+        u: fem.Function,
+        section: TowSection | None = None,
+        mip=True,
+        compression_ratio: float = 1.0,
+    ):
         self.mesh = mesh
+        if not 0.0 <= compression_ratio <= 1.0:
+            raise InputError("tows.compression_ratio", f"{compression_ratio:g}: must be in [0, 1]")
+        self.compression_ratio = float(compression_ratio)
         self.u = u
         self.section = section or TowSection()
         self.mip = mip
@@ -84,12 +94,18 @@ class TowLaw:
         deps_v = ufl.derivative(eps, u, self.v)
         deps_du = ufl.derivative(eps, u, self.du)
         ddeps = ufl.derivative(deps_v, u, self.du)
-        N = EA * eps
+        if self.compression_ratio < 1.0:
+            # dry tows buckle: in compression the axial stiffness is r·EA (Skordos et al.)
+            EA_c = fem.Constant(mesh, float(self.section.EA * self.compression_ratio))
+            stiff = ufl.conditional(ufl.gt(eps, 0.0), EA, EA_c)
+        else:
+            stiff = EA
+        N = stiff * eps
         self.residual_form = N * deps_v * self.dx
         D0 = fem.functionspace(mesh, ("DG", 0))
         self.N_star = fem.Function(D0, name="tow_force_mip")
         N_geo = self.N_star if mip else N
-        self.jacobian_form = (EA * deps_du * deps_v + N_geo * ddeps) * self.dx
+        self.jacobian_form = (stiff * deps_du * deps_v + N_geo * ddeps) * self.dx
         # N* = EA (ε(u_prev) + ε'(u_prev)[u − u_prev]); P1 trusses: constant per cell
         self.u_prev = fem.Function(V)
         eps_prev = truss_strain(mesh, self.u_prev)
@@ -97,7 +113,11 @@ class TowLaw:
         lin = ufl.dot(t_prev, ufl.grad(u - self.u_prev) * t0) / ufl.dot(t0, t0)
         pts = D0.element.interpolation_points
         pts = pts() if callable(pts) else pts
-        self._N_star_expr = fem.Expression(EA * (eps_prev + lin), pts)
+        if self.compression_ratio < 1.0:
+            stiff_prev = ufl.conditional(ufl.gt(eps_prev, 0.0), EA, EA_c)
+        else:
+            stiff_prev = EA
+        self._N_star_expr = fem.Expression(stiff_prev * (eps_prev + lin), pts)
         self._N_expr = fem.Expression(N, pts)
         self._first = True
 

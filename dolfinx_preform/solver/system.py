@@ -58,7 +58,15 @@ class CoupledSystem:
             residual (contact, stabilisation), differentiated for the tangent.
     """
 
-    def __init__(self, preform, medium_factory, tow_section, mip: bool = True, extra=()):
+    def __init__(
+        self,
+        preform,
+        medium_factory,
+        tow_section,
+        mip: bool = True,
+        extra=(),
+        tow_compression_ratio: float = 1.0,
+    ):
         from ..materials.tow import TowLaw
 
         self.preform = preform
@@ -74,7 +82,9 @@ class CoupledSystem:
             Fs = Fs + f(self.u, v)
         self.Fs_form = fem.form(Fs, jit_options=JIT_OPTIONS)
         self.Js_form = fem.form(ufl.derivative(Fs, self.u, du), jit_options=JIT_OPTIONS)
-        self.tow = TowLaw(preform.tows, self.u_t, tow_section, mip=mip)
+        self.tow = TowLaw(
+            preform.tows, self.u_t, tow_section, mip=mip, compression_ratio=tow_compression_ratio
+        )
         self.Ft_form = fem.form(self.tow.residual_form)
         self.Jt_form = fem.form(self.tow.jacobian_form)
         self.medium.make_commit(self.u)
@@ -89,6 +99,8 @@ class CoupledSystem:
         self.bcs: list[Dirichlet] = []
         self.set_dirichlet([])
         self._load = 0.0
+        #: nodal terms (contact, inertia, springs; :mod:`.nodal`) added to F and J
+        self.nodal_terms: list = []
         self.counts = {"residual": 0, "jacobian": 0}
         self.timers = {"residual": 0.0, "jacobian": 0.0}  # seconds spent in assembly
 
@@ -147,6 +159,10 @@ class CoupledSystem:
         fem_petsc.assemble_vector(self.Ft, self.Ft_form)
         self.Ft.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self.P.multTransposeAdd(self.Ft, F, F)
+        if self.nodal_terms:
+            with x.localForm() as xl, F.localForm() as fl:
+                for term in self.nodal_terms:
+                    term.add_residual(xl.array_r, fl.array, self._load)
 
     # -- SNES callbacks -------------------------------------------------------------------
     def residual(self, snes, x: PETSc.Vec, F: PETSc.Vec):
@@ -173,6 +189,11 @@ class CoupledSystem:
         else:
             self.Jt.ptap(self.P, result=self._PtJP)
         J.axpy(1.0, self._PtJP, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        if self.nodal_terms:
+            with x.localForm() as xl:
+                for term in self.nodal_terms:
+                    term.add_jacobian(xl.array_r, J, self._load)
+            J.assemble()
         J.zeroRowsColumns(self._bc_rows_global, diag=1.0)
         self.timers["jacobian"] += time.perf_counter() - t0
 

@@ -1,0 +1,285 @@
+"""Nodal terms of the coupled system: penalty contact with rigid tools, lumped inertia,
+point springs.
+
+All of them live on the membrane's P1 nodes (nodal quadrature), so residual and
+tangent are per-node 3-vectors and 3 × 3 blocks, computed with numpy on the owned nodes
+and added to the assembled F and J (:class:`..system.CoupledSystem` calls
+``add_residual(u, F)`` and ``add_jacobian(u, J)`` on each term).
+
+**Contact** (:class:`PenaltyContact`). Node i with tributary reference area a_i at current
+position x_i = X_i + u_i and tool gap g(x_i) stores
+
+    Π_i = ½ k a_i ⟨−g⟩²,   f_i = ∂Π_i/∂u_i = −k a_i ⟨−g⟩ n,
+    K_i = k a_i (H(−g) n nᵀ − ⟨−g⟩ ∇²g),
+
+with n = ∇g the tool's outward normal and k the penalty (psi/in: pressure per unit
+penetration), so the contact pressure is p = k ⟨−g⟩. Frictionless by default; with a
+Coulomb coefficient μ the tangential force is regularised (:class:`PenaltyContact`,
+``friction``). Units: in, lbf, psi.
+
+**Inertia** (:class:`BackwardEulerInertia`): lumped mass m_i, backward Euler,
+f_i = m_i (u_i − u_i,n − Δt v_i,n) / Δt², K_i = m_i / Δt² I.
+
+**Springs** (:class:`PointSpring`): ½ k (c · u_i − c · u_i,0)² on chosen nodes: used to
+hold exact symmetry constraints that a Dirichlet condition on one component cannot
+express (e.g. u_x = u_y on a diagonal node).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from petsc4py import PETSc  # isort: skip
+import dolfinx.fem as fem  # isort: skip
+import ufl  # isort: skip
+
+__all__ = [
+    "BackwardEulerInertia",
+    "NodalSpace",
+    "PenaltyContact",
+    "PointSpring",
+    "add_blocks",
+]
+
+
+class NodalSpace:
+    """Owned P1 nodes of the membrane space: reference positions and tributary areas."""
+
+    def __init__(self, V):
+        self.V = V
+        imap = V.dofmap.index_map
+        self.n_owned = imap.size_local
+        self.X = V.tabulate_dof_coordinates()[: self.n_owned].copy()
+        mesh = V.mesh
+        dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 2})
+        v = ufl.TestFunction(V)
+        one = ufl.as_vector((1.0, 1.0, 1.0))
+        b = fem.assemble_vector(fem.form(ufl.dot(one, v) * dx))
+        b.scatter_reverse(_la_add())
+        self.area = b.array.reshape(-1, 3)[: self.n_owned, 0].copy()  # in²
+        r0 = imap.local_range[0]
+        self.global_nodes = np.arange(r0, r0 + self.n_owned, dtype=PETSc.IntType)
+
+    def positions(self, u: np.ndarray) -> np.ndarray:
+        """Current positions X + u of the owned nodes (u: the local dof array)."""
+        return self.X + u[: 3 * self.n_owned].reshape(-1, 3)
+
+
+def _la_add():
+    import dolfinx.la as la
+
+    return la.InsertMode.add
+
+
+def add_blocks(J: PETSc.Mat, nodes: np.ndarray, blocks: np.ndarray):
+    """Add 3 × 3 diagonal blocks at global block rows ``nodes`` (owned) to J."""
+    if len(nodes) == 0:
+        return
+    idx = np.ascontiguousarray(nodes, dtype=PETSc.IntType).reshape(-1, 1)
+    J.setValuesBlockedRCV(
+        idx, idx, np.ascontiguousarray(blocks, dtype=float), addv=PETSc.InsertMode.ADD_VALUES
+    )
+
+
+class _Term:
+    """Something that adds nodal forces and 3 × 3 stiffness blocks."""
+
+    def __init__(self, nodes: NodalSpace):
+        self.nodes = nodes
+
+    def forces(self, u: np.ndarray, load: float) -> tuple[np.ndarray, np.ndarray]:
+        """(f, K): per owned node, (n, 3) and (n, 3, 3)."""
+        raise NotImplementedError  # pragma: no cover
+
+    def add_residual(self, u: np.ndarray, F: np.ndarray, load: float):
+        f, _ = self.forces(u, load)
+        F[: 3 * self.nodes.n_owned] += f.ravel()
+
+    def add_jacobian(self, u: np.ndarray, J: PETSc.Mat, load: float):
+        _, K = self.forces(u, load)
+        sel = np.abs(K).reshape(len(K), -1).max(axis=1) > 0.0
+        add_blocks(J, self.nodes.global_nodes[sel], K[sel])
+
+
+class PenaltyContact(_Term):
+    """Penalty obstacle contact of the membrane nodes with rigid ``tools``.
+
+    Args:
+        nodes: :class:`NodalSpace`.
+        tools: :class:`~..tools.Tool` objects.
+        penalty: k (psi/in), one for all tools.
+        friction: Coulomb coefficient μ ≥ 0 (0: frictionless).
+        slip_regularisation: ε (in): the tangential force is μ p a_i w/√(|w|² + ε²),
+            w the tangential slip increment of the step; stick is elastic within ε.
+    """
+
+    def __init__(self, nodes, tools, penalty: float, friction=0.0, slip_regularisation=1e-3):
+        super().__init__(nodes)
+        self.tools = list(tools)
+        self.k = float(penalty)
+        self.mu = float(friction)
+        self.eps = float(slip_regularisation)
+        self.x_n = nodes.X.copy()  # positions at the start of the step (friction)
+        self._cache = None
+
+    def start_step(self, u: np.ndarray):
+        self.x_n = self.nodes.positions(u).copy()
+
+    def _tool_terms(self, x, load):
+        for tool in self.tools:
+            g, n, H = tool.gap(x, load)
+            yield tool, g, n, H
+
+    def forces(self, u, load):
+        key = (load, u[: 3 * self.nodes.n_owned].tobytes())
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        x = self.nodes.positions(u)
+        a = self.nodes.area
+        f = np.zeros_like(x)
+        K = np.zeros((len(x), 3, 3))
+        for _tool, g, n, H in self._tool_terms(x, load):
+            pen = np.maximum(-g, 0.0)
+            act = pen > 0.0
+            if not act.any():
+                continue
+            ka = self.k * a[act]
+            na, pa = n[act], pen[act]
+            f[act] -= (ka * pa)[:, None] * na
+            K[act] += ka[:, None, None] * (
+                na[:, :, None] * na[:, None, :] - pa[:, None, None] * H[act]
+            )
+            if self.mu > 0.0:
+                ft, Kt = self._friction(x[act] - self.x_n[act], na, H[act], ka, pa)
+                f[act] += ft
+                K[act] += Kt
+        self._cache = (key, (f, K))
+        return f, K
+
+    def _friction(self, dx, n, H, ka, pen):
+        """Regularised Coulomb: the tool drags the node with −μ N t(w), N = k a ⟨−g⟩,
+        t(w) = w / √(|w|² + ε²), w = (I − nnᵀ)Δx the slip of the step; its residual
+        share is +μ N t.
+
+        The tangent is exact: with n = ∇g(x) rotating as the node moves (dn = ∇²g dx),
+        dw/du = (I − nnᵀ) − (n · Δx) ∇²g − n (∇²g Δx)ᵀ.
+        """
+        eye = np.eye(3)[None]
+        Pn = eye - n[:, :, None] * n[:, None, :]
+        w = np.einsum("nij,nj->ni", Pn, dx)
+        r = np.sqrt(np.einsum("ni,ni->n", w, w) + self.eps**2)
+        t = w / r[:, None]
+        normal_force = ka * pen  # lbf
+        f = self.mu * normal_force[:, None] * t
+        ndx = np.einsum("ni,ni->n", n, dx)
+        Hdx = np.einsum("nij,nj->ni", H, dx)
+        dw = Pn - ndx[:, None, None] * H - n[:, :, None] * Hdx[:, None, :]
+        dt_dw = (eye - t[:, :, None] * t[:, None, :]) / r[:, None, None]
+        K = self.mu * normal_force[:, None, None] * np.einsum("nij,njk->nik", dt_dw, dw)
+        # dN/du = −k a n (the pressure grows as the gap closes)
+        K -= self.mu * ka[:, None, None] * (t[:, :, None] * n[:, None, :])
+        return f, K
+
+    def tool_force(self, u, load, tool) -> np.ndarray:
+        """Total force (lbf, 3-vector summed over ranks) the membrane puts on ``tool``."""
+        x = self.nodes.positions(u)
+        g, n, _H = tool.gap(x, load)
+        pen = np.maximum(-g, 0.0)
+        local = ((self.k * self.nodes.area * pen)[:, None] * n).sum(axis=0)
+        return -self.nodes.V.mesh.comm.allreduce(local)
+
+    def max_penetration(self, u, load) -> float:
+        x = self.nodes.positions(u)
+        worst = 0.0
+        for _tool, g, _n, _H in self._tool_terms(x, load):
+            if len(g):
+                worst = max(worst, float(np.max(-g, initial=0.0)))
+        return self.nodes.V.mesh.comm.allreduce(worst, op=_max())
+
+    def in_contact(self, u, load, tool) -> np.ndarray:
+        """Boolean per owned node: touching ``tool`` (g ≤ 0)."""
+        g, _n, _H = tool.gap(self.nodes.positions(u), load)
+        return g <= 0.0
+
+
+def _max():
+    from mpi4py import MPI
+
+    return MPI.MAX
+
+
+@dataclass
+class _State:
+    u: np.ndarray
+    v: np.ndarray
+
+
+class BackwardEulerInertia(_Term):
+    """Lumped-mass inertia of backward Euler with step Δt (s); mass in lbf·s²/in.
+
+    ``start_step(u_n, v_n, dt)`` before a step; ``finish_step(u)`` returns the new
+    velocity and the dissipated energy ½ Δvᵀ M Δv of the step (the backward-Euler energy
+    identity: W_ext = ΔU + ΔT + ½ Δvᵀ M Δv).
+    """
+
+    def __init__(self, nodes, mass: np.ndarray):
+        super().__init__(nodes)
+        self.m = np.asarray(mass, float)[: 3 * nodes.n_owned].reshape(-1, 3)
+        self.u_n = np.zeros_like(self.m)
+        self.v_n = np.zeros_like(self.m)
+        self.dt = 1.0
+
+    def start_step(self, dt: float):
+        self.dt = float(dt)
+
+    def forces(self, u, load):
+        uu = u[: 3 * self.nodes.n_owned].reshape(-1, 3)
+        c = self.m / self.dt**2
+        f = c * (uu - self.u_n - self.dt * self.v_n)
+        K = np.zeros((len(uu), 3, 3))
+        K[:, [0, 1, 2], [0, 1, 2]] = c
+        return f, K
+
+    def finish_step(self, u) -> tuple[float, float]:
+        """Commit u: (kinetic energy, dissipated energy of the step), summed over ranks."""
+        uu = u[: 3 * self.nodes.n_owned].reshape(-1, 3)
+        v = (uu - self.u_n) / self.dt
+        dv = v - self.v_n
+        diss = 0.5 * float((self.m * dv * dv).sum())
+        self.u_n = uu.copy()
+        self.v_n = v
+        kin = 0.5 * float((self.m * v * v).sum())
+        comm = self.nodes.V.mesh.comm
+        return comm.allreduce(kin), comm.allreduce(diss)
+
+    def kinetic_energy(self) -> float:
+        return self.nodes.V.mesh.comm.allreduce(0.5 * float((self.m * self.v_n**2).sum()))
+
+    def snapshot(self) -> _State:
+        return _State(self.u_n.copy(), self.v_n.copy())
+
+    def restore(self, s: _State):
+        self.u_n, self.v_n = s.u.copy(), s.v.copy()
+
+
+class PointSpring(_Term):
+    """½ k (c · u_i)² at the owned nodes ``local_nodes`` with direction c (unit 3-vector)."""
+
+    def __init__(self, nodes, local_nodes: np.ndarray, direction, stiffness: float):
+        super().__init__(nodes)
+        self.sel = np.asarray(local_nodes, np.int64)
+        c = np.asarray(direction, float)
+        self.c = c / np.linalg.norm(c)
+        self.k = float(stiffness)
+
+    def forces(self, u, load):
+        n = self.nodes.n_owned
+        uu = u[: 3 * n].reshape(-1, 3)
+        f = np.zeros((n, 3))
+        K = np.zeros((n, 3, 3))
+        if len(self.sel):
+            f[self.sel] = self.k * (uu[self.sel] @ self.c)[:, None] * self.c
+            K[self.sel] = self.k * np.outer(self.c, self.c)
+        return f, K

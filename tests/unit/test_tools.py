@@ -1,0 +1,116 @@
+"""Rigid tools: signed gaps, normals and curvatures against geometry and finite differences."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from dolfinx_preform.exceptions import InputError
+from dolfinx_preform.tools import HolderPlate, Plane, Sphere
+
+RHO = 0.1  # holder edge radius (in) used below
+
+
+def _fd_check(tool, x, load, h=1e-6):
+    """Largest error of n = ∇g and H = ∇²g against central differences."""
+    g, n, H = tool.gap(x, load)
+    eg = eh = 0.0
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = h
+        gp, n_p, _ = tool.gap(x + d, load)
+        gm, n_m, _ = tool.gap(x - d, load)
+        eg = max(eg, np.abs((gp - gm) / (2 * h) - n[:, k]).max())
+        eh = max(eh, np.abs((n_p - n_m) / (2 * h) - H[:, :, k]).max())
+    return g, n, eg, eh
+
+
+def _near_edge(rng, m=600):
+    """Points around the holder's opening edge x = ±3 (and its corners), |z| < 0.15 in."""
+    x = np.column_stack(
+        [
+            rng.uniform(2.85, 3.3, m) * rng.choice([-1, 1], m),
+            rng.uniform(-3.3, 3.3, m),
+            rng.uniform(-0.15, 0.15, m),
+        ]
+    )
+    x[: m // 4, 1] = rng.uniform(2.85, 3.3, m // 4)  # around the corner (3, 3)
+    return x
+
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_holder_gradient_and_curvature_match_finite_differences(side):
+    rng = np.random.default_rng(7)
+    plate = HolderPlate(3.0, 5.0, side=side, edge_radius=RHO)
+    x = _near_edge(rng)
+    g, n, eg, eh = _fd_check(plate, x, 0.0)
+    # where contact acts: |g| < ρ/2 (outside the plate's core C, where g is C¹; a state
+    # penetrating by ρ is never a converged one); FD step 1e-6 in
+    sel = np.abs(g) < RHO / 2
+    assert sel.sum() > 100
+    g, n, eg, eh = _fd_check(plate, x[sel], 0.0)
+    assert eg < 1e-7 and eh < 1e-4, (eg, eh)
+    assert np.allclose(np.linalg.norm(n, axis=1), 1.0)
+
+
+def test_holder_geometry():
+    plate = HolderPlate(3.0, 5.0, side=1, edge_radius=RHO)
+    pts = np.array(
+        [
+            [4.0, 0.0, -0.01],  # under the flat face: gap 0.01, normal −z
+            [0.0, 0.0, 0.0],  # centre of the opening: far (distance to the rounded edge)
+            [3.0, 0.0, RHO],  # the innermost point of the edge: on the surface
+            [3.0 + RHO, 0.0, 0.0],  # where the fillet meets the flat face: on the surface
+        ]
+    )
+    g, n, _ = plate.gap(pts, 0.0)
+    assert g[0] == pytest.approx(0.01) and np.allclose(n[0], [0, 0, -1])
+    # distance from (0,0,0) to the edge circle centre (3.1, 0, 0.1), minus ρ
+    assert g[1] == pytest.approx(np.hypot(3.0 + RHO, RHO) - RHO)
+    assert abs(g[2]) < 1e-12 and np.allclose(n[2], [-1, 0, 0])
+    assert abs(g[3]) < 1e-12 and np.allclose(n[3], [0, 0, -1])
+    lower = HolderPlate(3.0, 5.0, side=-1, edge_radius=RHO)
+    gl, nl, _ = lower.gap(pts[:1] * [1, 1, -1], 0.0)  # mirror image
+    assert gl[0] == pytest.approx(0.01) and np.allclose(nl[0], [0, 0, 1])
+
+
+@given(
+    st.floats(0.5, 3.0),
+    st.floats(-1.0, 3.0),
+    st.lists(st.floats(-4.0, 4.0), min_size=3, max_size=3),
+)
+def test_sphere_gap_is_the_distance_to_the_moved_sphere(radius, load, p):
+    s = Sphere(radius, (0.1, -0.2, -radius))
+    x = np.array([p])
+    g, n, H = s.gap(x, load)
+    c = np.array([0.1, -0.2, -radius + load])
+    r = np.linalg.norm(x[0] - c)
+    assert g[0] == pytest.approx(r - radius, abs=1e-12)
+    if r > 1e-6:
+        assert np.allclose(n[0], (x[0] - c) / r)
+        # H n = 0 and H t = t / r on the tangent plane
+        assert np.allclose(H[0] @ n[0], 0.0, atol=1e-9)
+        assert np.trace(H[0]) == pytest.approx(2.0 / r)
+
+
+def test_sphere_and_plane_match_finite_differences():
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-2.5, 2.5, (300, 3))
+    for tool, load in ((Sphere(2.0, (0.0, 0.0, -2.0)), 0.7), (Plane((0, 0, 1.0), (1, 1, 1)), 0)):
+        _g, _n, eg, eh = _fd_check(tool, x, load)
+        assert eg < 1e-7 and eh < 1e-4
+
+
+@pytest.mark.parametrize(
+    "make, field",
+    [
+        (lambda: Sphere(-1.0, (0, 0, 0)), "tools.punch.radius"),
+        (lambda: HolderPlate(3.0, 2.0), "tools.holder.size"),
+        (lambda: HolderPlate(0.0, 2.0), "tools.holder.half_opening"),
+        (lambda: HolderPlate(3.0, 5.0, edge_radius=0.0), "tools.holder.edge_radius"),
+    ],
+)
+def test_bad_tool_parameters_name_the_field(make, field):
+    with pytest.raises(InputError) as e:
+        make()
+    assert e.value.field == field
