@@ -1,7 +1,7 @@
 """Trial: how far a static-implicit hemisphere drape gets (issue 4, not yet a case).
 
     .venv/bin/python benchmarks/drape_trial.py [--cell 1/3] [--to 1.0]
-        [--compression-ratio 0] [--speed 1.0] [--step 0.05] [--penalty 1e3]
+        [--compression-ratio 0] [--slack-strain 1e-5] [--speed 1.0] [--step 0.05] [--penalty 1e3]
         [--mass-scale 1] [--no-mip]
 
 The thesis set-up on an 8 × 8 in ±45° checkerboard: a rigid sphere of radius 2 in rising
@@ -72,6 +72,7 @@ def run(args) -> dict:
         TowSection(),
         mip=not args.no_mip,
         tow_compression_ratio=args.compression_ratio,
+        tow_slack_strain=args.slack_strain,
     )
     nodes = NodalSpace(system.Vs)
     c = (4.0, 4.0)
@@ -105,7 +106,7 @@ def run(args) -> dict:
             s = np.maximum(np.abs(X[:, 0] - c[0]), np.abs(X[:, 1] - c[1]))
             with x.localForm() as xl:
                 xl.array[: 3 * len(X)].reshape(-1, 3)[:, 2] = target * np.maximum(0.0, 1 - s / 3)
-        elif x_nm1 is not None:
+        elif x_nm1 is not None and not args.no_predictor:
             x.axpy((target - load) / (load - load_nm1), x - x_nm1)
         system.apply_bc_values(x, target)
         system.tow.start_step()
@@ -139,6 +140,7 @@ def run(args) -> dict:
     return {
         "cell": args.cell,
         "compression_ratio": args.compression_ratio,
+        "slack_strain": args.slack_strain,
         "speed_in_per_s": args.speed,
         "mass_scale": args.mass_scale,
         "penalty_psi_per_in": args.penalty,
@@ -163,18 +165,21 @@ def main():
     p.add_argument("--cell", default="1/3")
     p.add_argument("--to", type=float, default=1.0)
     p.add_argument("--compression-ratio", type=float, default=0.0)
+    p.add_argument("--slack-strain", type=float, default=1e-5)
     p.add_argument("--speed", type=float, default=1.0)
     p.add_argument("--step", type=float, default=0.05)
     p.add_argument("--penalty", type=float, default=1e3)
     p.add_argument("--mass-scale", type=float, default=1.0)
     p.add_argument("--no-mip", action="store_true")
+    p.add_argument("--no-predictor", action="store_true", help="no secant predictor")
     args = p.parse_args()
     rec = run(args)
     say(json.dumps(rec, indent=1))
     if comm.rank == 0:
         data = json.loads(OUT.read_text()) if OUT.exists() else {}
         key = (
-            f"cell={args.cell} r={args.compression_ratio:g} v={args.speed:g} "
+            f"cell={args.cell} r={args.compression_ratio:g} d={args.slack_strain:g} "
+            f"v={args.speed:g} "
             f"m={args.mass_scale:g} k={args.penalty:g} mip={not args.no_mip} np={comm.size}"
         )
         data[key] = rec

@@ -170,7 +170,14 @@ def _cmd_run(args) -> int:
     from .cases.runner import run_case
 
     def progress(row, milestone, newton):
-        if not args.quiet:
+        if not args.quiet and "penetration" in row:
+            _say(
+                rank,
+                f"step {row['step']:3d}  penetration {row['penetration']:6.3f} in  punch force "
+                f"{row['punch_force']:9.4g} lbf  pole half angle {row['pole_half_angle']:6.2f} "
+                f"deg  Newton {row['newton_iterations']:2d}",
+            )
+        elif not args.quiet:
             _say(
                 rank,
                 f"step {row['step']:3d}  elongation {100 * row['elongation']:6.2f} %  "

@@ -24,6 +24,7 @@ Resolution order of :func:`load_case`: the model defaults, then the TOML file, t
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import re
@@ -667,8 +668,189 @@ class BiasExtensionCase(_Model):
         return self.medium.parameters(self.mesh.fiber_angle)
 
 
+class BlankConfig(MeshConfig):
+    """The drape's blank (BRIEF §4): an 8 × 8 in ±45° checkerboard, cell 1/6 in
+    (2304 shells + 2304 trusses). The blank is centred on the punch axis."""
+
+    length: float = _real(8.0, "blank length along x, in", gt=0)
+    width: float = _real(8.0, "blank width along y, in", gt=0)
+
+
+class DrapeTowConfig(TowConfig):
+    """Tows for the drape: as :class:`TowConfig`, plus how they take compression.
+
+    Dry tows buckle: in compression they keep ``compression_ratio`` · EA (0: slack, as
+    Skordos et al. 2007), switched by a C¹ ramp over ``slack_strain`` (see
+    ``dolfinx_preform.materials.tow``)."""
+
+    compression_ratio: float = _real(
+        0.0, "share of EA kept in compression (0: slack tows, 1: full)", ge=0, le=1
+    )
+    slack_strain: float = _real(
+        1e-5, "strain over which a tow goes from slack to taut (C¹ ramp)", gt=0, lt=0.01
+    )
+
+
+class ToolsConfig(_Model):
+    """The rigid tools of the drape (BRIEF §4): a spherical punch of radius 2 in, two
+    10 × 10 in holder plates with a 6 × 6 in opening, zero gap between them.
+
+    Contact is nodal penalty: pressure k · penetration (``penalty`` psi/in; 0 picks
+    10 · E_max · t / h², see ``dolfinx_preform.cases.drape.penalty_stiffness``). The plates'
+    inner edge is rounded with ``holder_edge_radius``. ``friction`` is a Coulomb
+    coefficient on every tool, regularised over ``slip_regularisation`` (in)."""
+
+    _section: ClassVar[str] = "tools"
+
+    punch_radius: float = _real(2.0, "radius of the spherical punch, in", gt=0)
+    holder_size: float = _real(10.0, "side of the square holder plates, in", gt=0)
+    holder_opening: float = _real(6.0, "side of the square opening in the plates, in", gt=0)
+    holder_edge_radius: float = _real(0.1, "radius of the plates' inner edge, in", gt=0)
+    penalty: float = _real(0.0, "contact penalty, psi/in (0: the documented rule)", ge=0)
+    friction: float = _real(0.0, "Coulomb friction coefficient on the tools", ge=0, le=2)
+    slip_regularisation: float = _real(
+        1e-3, "slip below which friction is elastic (regularised Coulomb), in", gt=0
+    )
+
+    @model_validator(mode="after")
+    def _sizes(self) -> ToolsConfig:
+        if not self.holder_opening < self.holder_size:
+            raise InputError(
+                "holder_opening",
+                f"{_show(self.holder_opening)} must be in (2 · punch_radius = "
+                f"{_show(2 * self.punch_radius)}, holder_size = {_show(self.holder_size)}) in",
+            )
+        if not self.holder_opening > 2 * self.punch_radius:
+            raise InputError(
+                "holder_opening",
+                f"{_show(self.holder_opening)} must be in (2 · punch_radius = "
+                f"{_show(2 * self.punch_radius)}, holder_size = {_show(self.holder_size)}) in "
+                "(the punch passes through the opening)",
+            )
+        return self
+
+
+class DrapeLoadingConfig(_Model):
+    """Punch travel (in), from touching the flat blank to ``max_penetration``.
+
+    Steps adapt between ``min_step`` and ``max_step`` from ``initial_step`` and hit every
+    output level exactly (the thesis' shapes at 0.25, 1.0 and 2.25 in). The punch moves at
+    ``punch_speed``; the preform's mass times ``mass_scale`` gives the backward-Euler
+    inertia that regularises the flat net (see ``dolfinx_preform.cases.drape``).
+    """
+
+    _section: ClassVar[str] = "loading"
+
+    max_penetration: float = _real(2.5, "punch travel into the blank, in", gt=0)
+    output_levels: tuple[_Level, ...] = Field(
+        (0.25, 1.0, 2.25, 2.5),
+        description="penetrations where fields are written, in, strictly increasing, "
+        "<= max_penetration (by default the thesis' 0.25, 1.0, 2.25 in and 2.5 in, those up "
+        "to max_penetration)",
+    )
+    initial_step: float = _real(0.02, "first punch increment, in", gt=0)
+    min_step: float = _real(1e-4, "smallest increment before the run gives up, in", gt=0)
+    max_step: float = _real(0.1, "largest punch increment, in", gt=0)
+    punch_speed: float = _real(1.0, "punch speed, in/s", gt=0)
+    mass_scale: float = _real(1.0, "factor on the preform's lumped mass", gt=0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DrapeLoadingConfig:
+        top = self.max_penetration
+        given = self.model_fields_set
+        if "output_levels" not in given:
+            object.__setattr__(
+                self, "output_levels", tuple(x for x in self.output_levels if x <= top)
+            )
+        for name in ("max_step", "initial_step"):
+            if name not in given:
+                object.__setattr__(self, name, min(getattr(self, name), top))
+        if "min_step" not in given:
+            object.__setattr__(self, "min_step", min(self.min_step, self.initial_step))
+        levels = self.output_levels
+        for i in range(1, len(levels)):
+            if not levels[i] > levels[i - 1]:
+                raise InputError(
+                    f"output_levels[{i}]",
+                    f"{_show(levels[i])} must be > output_levels[{i - 1}] = "
+                    f"{_show(levels[i - 1])} in (levels strictly increasing)",
+                )
+        if levels and levels[-1] > top:
+            raise InputError(
+                f"output_levels[{len(levels) - 1}]",
+                f"{_show(levels[-1])} must be in (0, max_penetration = {_show(top)}] in",
+            )
+        order = ("min_step", "initial_step", "max_step", "max_penetration")
+        for first, second in itertools.pairwise(order):
+            if not getattr(self, first) <= getattr(self, second):
+                raise InputError(
+                    first,
+                    f"{_show(getattr(self, first))} must be <= {second} = "
+                    f"{_show(getattr(self, second))} in "
+                    "(0 < min_step <= initial_step <= max_step <= max_penetration)",
+                )
+        return self
+
+    def levels(self) -> list[float]:
+        """The sorted output levels, ``max_penetration`` included (in)."""
+        return sorted({*self.output_levels, self.max_penetration})
+
+
+class DrapeSolverConfig(SolverConfig):
+    """Newton and step control for the drape (as the bias case's, other defaults)."""
+
+    max_iterations: int = _integer(25, "Newton iterations per load step", ge=1)
+    atol: float = _real(1e-8, "absolute residual tolerance, lbf", gt=0)
+    easy_iterations: int = _integer(
+        8, "a step converged within this many iterations grows the next one", ge=1
+    )
+    stage_passes: int = _integer(
+        0,
+        "re-solves of a step while points change stage (0: the stage lags one step; the "
+        "drape's medium barely leaves stage 1)",
+        ge=0,
+    )
+
+
+class DrapeCase(_Model):
+    """The hemisphere draping run of the thesis (§3.5–3.6; BRIEF §4)."""
+
+    case: Literal["drape"] = "drape"
+    mesh: BlankConfig = Field(default_factory=BlankConfig)
+    tows: DrapeTowConfig = Field(default_factory=DrapeTowConfig)
+    medium: MediumConfig = Field(default_factory=MediumConfig)
+    tools: ToolsConfig = Field(default_factory=ToolsConfig)
+    loading: DrapeLoadingConfig = Field(default_factory=DrapeLoadingConfig)
+    solver: DrapeSolverConfig = Field(default_factory=DrapeSolverConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
+
+    @model_validator(mode="after")
+    def _fits(self) -> DrapeCase:
+        self.medium_parameters()
+        big = max(self.mesh.length, self.mesh.width)
+        if not big < self.tools.holder_size:
+            raise InputError(
+                "tools.holder_size",
+                f"{_show(self.tools.holder_size)} must be > the blank's side "
+                f"{_show(big)} in (the blank lies between the plates)",
+            )
+        if not min(self.mesh.length, self.mesh.width) > self.tools.holder_opening:
+            raise InputError(
+                "tools.holder_opening",
+                f"{_show(self.tools.holder_opening)} must be < the blank's side "
+                f"{_show(min(self.mesh.length, self.mesh.width))} in (the holder must hold it)",
+            )
+        return self
+
+    def medium_parameters(self) -> TransitionMediumParameters:
+        return self.medium.parameters(self.mesh.fiber_angle)
+
+
 #: Case name -> model. A case is a model with a ``case`` literal field and sections.
-CASES: dict[str, type[_Model]] = {"bias-extension": BiasExtensionCase}
+CASES: dict[str, type[_Model]] = {
+    "bias-extension": BiasExtensionCase,
+    "drape": DrapeCase,
+}
 
 
 # --- reading, --set, writing -------------------------------------------------------------

@@ -129,6 +129,10 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
     """
     from .bias_extension import HISTORY_COLUMNS, BiasExtension
 
+    if case.case == "drape":
+        from .drape_runner import run_drape
+
+        return run_drape(case, out, comm, restart=restart, on_step=on_step)
     run_dir = prepare_run_directory(out, comm, restart=restart)
     try:
         t_setup = time.perf_counter()

@@ -75,11 +75,15 @@ class TowLaw:
         section: TowSection | None = None,
         mip=True,
         compression_ratio: float = 1.0,
+        slack_strain: float = 1e-5,
     ):
         self.mesh = mesh
         if not 0.0 <= compression_ratio <= 1.0:
             raise InputError("tows.compression_ratio", f"{compression_ratio:g}: must be in [0, 1]")
         self.compression_ratio = float(compression_ratio)
+        if not 0.0 < slack_strain < 1e-2:
+            raise InputError("tows.slack_strain", f"{slack_strain:g}: must be in (0, 0.01)")
+        self.slack_strain = float(slack_strain)
         self.u = u
         self.section = section or TowSection()
         self.mip = mip
@@ -94,13 +98,7 @@ class TowLaw:
         deps_v = ufl.derivative(eps, u, self.v)
         deps_du = ufl.derivative(eps, u, self.du)
         ddeps = ufl.derivative(deps_v, u, self.du)
-        if self.compression_ratio < 1.0:
-            # dry tows buckle: in compression the axial stiffness is r·EA (Skordos et al.)
-            EA_c = fem.Constant(mesh, float(self.section.EA * self.compression_ratio))
-            stiff = ufl.conditional(ufl.gt(eps, 0.0), EA, EA_c)
-        else:
-            stiff = EA
-        N = stiff * eps
+        N, stiff = self._law(eps)
         self.residual_form = N * deps_v * self.dx
         D0 = fem.functionspace(mesh, ("DG", 0))
         self.N_star = fem.Function(D0, name="tow_force_mip")
@@ -113,13 +111,32 @@ class TowLaw:
         lin = ufl.dot(t_prev, ufl.grad(u - self.u_prev) * t0) / ufl.dot(t0, t0)
         pts = D0.element.interpolation_points
         pts = pts() if callable(pts) else pts
-        if self.compression_ratio < 1.0:
-            stiff_prev = ufl.conditional(ufl.gt(eps_prev, 0.0), EA, EA_c)
-        else:
-            stiff_prev = EA
-        self._N_star_expr = fem.Expression(stiff_prev * (eps_prev + lin), pts)
+        N_prev, stiff_prev = self._law(eps_prev)
+        self._N_star_expr = fem.Expression(N_prev + stiff_prev * lin, pts)
         self._N_expr = fem.Expression(N, pts)
         self._first = True
+
+    def _law(self, eps):
+        """Axial force N(ε) and tangent stiffness dN/dε (lbf) as UFL expressions.
+
+        Full tows: N = EA ε. With a compression ratio r < 1 (dry tows buckle; Skordos et
+        al. 2007 switch compressed tows off), N = r EA ε + (1 − r) EA q(ε) with the C¹
+        ramp q = 0 (ε ≤ 0), ε²/(2δ) (0 < ε < δ), ε − δ/2 (ε ≥ δ), δ = ``slack_strain``:
+        the tangent rises from r EA to EA over δ instead of jumping, which a Newton
+        iterate crossing ε = 0 needs (a jump makes it cycle between slack and taut).
+        A taut tow is thereby δ/2 longer in effect (a strain bias of δ/2, 5e-6 at the
+        default δ = 1e-5).
+        """
+        EA = self.EA
+        r = self.compression_ratio
+        if r >= 1.0:
+            return EA * eps, EA
+        d = self.slack_strain
+        q = ufl.conditional(
+            ufl.le(eps, 0.0), 0.0, ufl.conditional(ufl.lt(eps, d), eps**2 / (2 * d), eps - d / 2)
+        )
+        dq = ufl.conditional(ufl.le(eps, 0.0), 0.0, ufl.conditional(ufl.lt(eps, d), eps / d, 1.0))
+        return EA * (r * eps + (1 - r) * q), EA * (r + (1 - r) * dq)
 
     def start_step(self):
         """Next tangent uses N* = N(u): call at the start of each load step."""

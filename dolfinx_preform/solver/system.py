@@ -66,6 +66,7 @@ class CoupledSystem:
         mip: bool = True,
         extra=(),
         tow_compression_ratio: float = 1.0,
+        tow_slack_strain: float = 1e-5,
     ):
         from ..materials.tow import TowLaw
 
@@ -83,7 +84,12 @@ class CoupledSystem:
         self.Fs_form = fem.form(Fs, jit_options=JIT_OPTIONS)
         self.Js_form = fem.form(ufl.derivative(Fs, self.u, du), jit_options=JIT_OPTIONS)
         self.tow = TowLaw(
-            preform.tows, self.u_t, tow_section, mip=mip, compression_ratio=tow_compression_ratio
+            preform.tows,
+            self.u_t,
+            tow_section,
+            mip=mip,
+            compression_ratio=tow_compression_ratio,
+            slack_strain=tow_slack_strain,
         )
         self.Ft_form = fem.form(self.tow.residual_form)
         self.Jt_form = fem.form(self.tow.jacobian_form)

@@ -66,7 +66,8 @@ def test_tangent_with_contact_inertia_and_springs_is_consistent(comm):
 
 def test_tension_only_tows_carry_no_compression(comm):
     """A uniform in-plane shrink compresses every tow: with compression ratio 0 the tows'
-    share of the residual vanishes; a uniform stretch is carried as with full tows."""
+    share of the residual vanishes; a uniform stretch is carried as with full tows, less
+    the C¹ ramp's bias: N = EA (ε − δ/2) against EA ε, δ = 1e-5, ε ≈ 1e-2 → 5e-4."""
     soft, full = _system(comm, ratio=0.0), _system(comm, ratio=1.0)
     for factor, same in ((-0.01, False), (0.01, True)):
         out = []
@@ -79,7 +80,7 @@ def test_tension_only_tows_carry_no_compression(comm):
             system.assemble_unconstrained_residual(x, F)
             out.append(system.Ft.norm())
         if same:
-            assert out[0] == pytest.approx(out[1], rel=1e-12) and out[0] > 1.0
+            assert out[0] == pytest.approx(out[1], rel=1e-3) and out[0] > 1.0
         else:
             assert out[0] == 0.0 and out[1] > 1.0
 

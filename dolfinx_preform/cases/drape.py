@@ -1,0 +1,421 @@
+"""The thesis' hemisphere draping run (§3.5–3.6; BRIEF §4), run implicitly.
+
+Set-up: an 8 × 8 in ±45° checkerboard blank (cell 1/6 in: 2304 shells + 2304 trusses)
+between two zero-gap holder plates 10 × 10 in with a 6 × 6 in opening (inner edge
+rounded, ``tools.holder_edge_radius``), free to slide between them (only the vertical
+motion is held, frictionless unless ``tools.friction`` > 0); a rigid sphere of radius
+2 in rises from below, tangent to the blank at the start, to ``loading.max_penetration``
+(thesis: 2.5 in).
+
+How the implicit drape gets through (what the trials of issue 4 lacked):
+
+* **Tows that go slack.** Dry tows buckle under any compression; with the full EA in
+  compression the net jams (measured: Newton stalls at 0.23 in). ``tows.compression_ratio``
+  r (default 0) keeps r·EA in compression, and the switch is a C¹ ramp over
+  ``tows.slack_strain`` δ (:meth:`~..materials.tow.TowLaw._law`): a jump in stiffness
+  makes Newton cycle between slack and taut (measured: stall at 0.34 in).
+* **Inertia as the regulariser.** A flat, unstressed net has no out-of-plane stiffness;
+  backward-Euler inertia with the preform's own lumped mass (S-2 glass,
+  :func:`~..solver.explicit.lumped_mass`) and the punch moving at ``loading.punch_speed``
+  makes every step's Jacobian regular. Backward Euler dissipates ½ Δvᵀ M Δv per step; the
+  history reports the kinetic and the dissipated energy against the punch work, so the
+  quasi-static check (both below 5 % of the work) is on record.
+* **A first-step predictor**: the blank inside the opening lifted as a pyramid
+  w = d (1 − s/a) (s the plan distance to the centre's square, a the half opening);
+  afterwards the last state.
+* **Exact symmetry constraints.** The rigid in-plane motions are free with a
+  frictionless holder. The centre node cannot move in plane (180° rotation symmetry) and
+  a node on the diagonal through it moves along the diagonal (mirror symmetry): a
+  Dirichlet condition and a stiff point spring on u_x − u_y. Both hold for the symmetric
+  solution, so they do not change it.
+
+Contact is nodal penalty (:mod:`..solver.nodal`); the penalty rule is documented at
+:func:`penalty_stiffness`. Each converged step appends one row to ``history.csv``
+(:data:`HISTORY_COLUMNS`). Units: in, lbf, s, psi, lbf·in, degrees.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import time
+
+import numpy as np
+from mpi4py import MPI
+
+from .. import compat, tags
+from ..materials.tow import TowSection
+from ..materials.transition_medium import TransitionMedium
+from ..mesh import load_preform
+from ..post.measures import cell_node_positions, corner_jacobians
+from ..solver.explicit import lumped_mass
+from ..solver.newton import NewtonSolver
+from ..solver.nodal import BackwardEulerInertia, NodalSpace, PenaltyContact, PointSpring
+from ..solver.stepping import StepControl
+from ..solver.system import CoupledSystem, Dirichlet
+from ..tools import HolderPlate, Sphere
+from .bias_extension import RunOutcome
+
+import dolfinx.fem as fem  # isort: skip
+
+__all__ = ["HISTORY_COLUMNS", "Drape", "penalty_stiffness"]
+
+log = logging.getLogger(__name__)
+
+HISTORY_COLUMNS = [
+    "step",
+    "penetration",  # punch travel d (in)
+    "punch_force",  # force on the punch along its travel (lbf)
+    "pole_half_angle",  # half fiber angle at the crossings round the pole (deg; 45 flat)
+    "max_shear_angle",  # largest |90° − angle between the tows| over the crossings (deg)
+    "newton_iterations",
+    "min_jacobian",  # smallest corner area ratio (convex iff > 0)
+    "max_tow_strain",  # largest tow (Green–Lagrange) strain, tension > 0
+    "max_tool_penetration",  # deepest penetration of a node into a tool (in)
+    "wrinkling",  # wrinkling indicator (deg), see Drape.wrinkling
+    "drawin_edge",  # inward draw-in of the edge midpoints (in)
+    "drawin_corner_tow",  # of the corners (0, 0), (L, W), which tows end at (in)
+    "drawin_corner_free",  # of the corners (L, 0), (0, W), on no tow (in)
+    "punch_work",  # ∫ punch_force dd (lbf·in)
+    "kinetic_energy",  # lbf·in
+    "dissipated_energy",  # backward Euler's ½ Δvᵀ M Δv, summed (lbf·in)
+    "attempts",
+    "wall_time",
+]
+
+
+def penalty_stiffness(case) -> float:
+    """The contact penalty k (psi/in) when ``tools.penalty`` is 0.
+
+    Rule: k = 10 · E_max · t / h², E_max the stiffest stage modulus of the medium, t its
+    thickness and h the cell: the normal stiffness per unit area of a membrane patch of
+    one cell with its stiffest in-plane stiffness, ten times over. At the thesis values
+    (190 psi, 0.016 in, 1/6 in) k = 1094 psi/in; the trials found 1e3–1e4 ample. The run
+    reports the largest penetration (``max_tool_penetration``), which must stay below the
+    tow thickness (0.016 in; checked in the summary).
+    """
+    if case.tools.penalty > 0:
+        return case.tools.penalty
+    m = case.medium
+    return 10.0 * max(m.E1, m.E2, m.E3) * m.thickness / case.mesh.cell**2
+
+
+class Drape:
+    """The hemisphere drape built from a validated :class:`~..config.DrapeCase`."""
+
+    def __init__(self, case, comm: MPI.Comm = MPI.COMM_WORLD):
+        from ..geometry import checkerboard_model, gmsh_session
+
+        self.case = case
+        self.comm = comm
+        spec = case.mesh.spec()
+        self.spec = spec
+        with contextlib.ExitStack() as stack:
+            if comm.rank == 0:
+                stack.enter_context(gmsh_session())
+            checkerboard_model(spec, comm=comm)
+            self.preform = load_preform(None, comm)
+        params = case.medium_parameters()
+        tw = case.tows
+        section = TowSection(E=tw.E, width=tw.width, thickness=tw.thickness, shape=tw.section)
+        self.system = CoupledSystem(
+            self.preform,
+            lambda mesh: TransitionMedium(mesh, params),
+            section,
+            mip=case.solver.mip,
+            tow_compression_ratio=tw.compression_ratio,
+            tow_slack_strain=tw.slack_strain,
+        )
+        sys_ = self.system
+        self.nodes = NodalSpace(sys_.Vs)
+        self.center = np.array([spec.length / 2, spec.width / 2])
+        tl = case.tools
+        c = self.center
+        self.punch = Sphere(tl.punch_radius, (c[0], c[1], -tl.punch_radius), name="punch")
+        self.plates = [
+            HolderPlate(
+                tl.holder_opening / 2,
+                tl.holder_size / 2,
+                side=s,
+                edge_radius=tl.holder_edge_radius,
+                center=(c[0], c[1]),
+                name="holder",
+            )
+            for s in (1, -1)
+        ]
+        self.penalty = penalty_stiffness(case)
+        self.contact = PenaltyContact(
+            self.nodes,
+            [self.punch, *self.plates],
+            self.penalty,
+            friction=tl.friction,
+            slip_regularisation=tl.slip_regularisation,
+        )
+        mass = case.loading.mass_scale * lumped_mass(sys_).function.x.array
+        self.inertia = BackwardEulerInertia(self.nodes, mass)
+        self._symmetry()
+        sys_.nodal_terms = [self.contact, self.inertia, self.spring]
+        options = {
+            "snes_max_it": case.solver.max_iterations,
+            "snes_rtol": case.solver.rtol,
+            "snes_atol": case.solver.atol,
+            **case.solver.petsc_options,
+        }
+        self.newton = NewtonSolver(sys_, options)
+        self._make_measures()
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _symmetry(self):
+        X, c, h = self.nodes.X, self.center, self.spec.hx
+        centre = np.flatnonzero(np.linalg.norm(X[:, :2] - c, axis=1) < 1e-9 * h)
+        on_diag = np.flatnonzero(np.linalg.norm(X[:, :2] - (c + 2 * h), axis=1) < 1e-9 * h)
+        if self.comm.allreduce(len(centre)) != 1 or self.comm.allreduce(len(on_diag)) != 1:
+            raise RuntimeError("the blank's centre and the diagonal node must be mesh nodes")
+        dofs = np.concatenate([3 * centre, 3 * centre + 1]).astype(np.int32)
+        self.system.set_dirichlet([Dirichlet(dofs, np.zeros(len(dofs)), np.zeros(len(dofs)))])
+        # u_x = u_y at the diagonal node: k = 1e3 × the tows' EA / h (lbf/in)
+        k = 1e3 * self.system.tow.section.EA / h
+        self.spring = PointSpring(self.nodes, on_diag, (1.0, -1.0, 0.0), k)
+
+    def _make_measures(self):
+        from ..post.fiber_angle import fiber_angle_field
+
+        pm = self.preform
+        mesh = pm.membrane
+        D0 = fem.functionspace(mesh, ("DG", 0))
+        self.angle = fem.Function(D0, name="fiber_angle")
+        self._fiber_angle = lambda: fiber_angle_field(pm, self.system.u, out=self.angle)
+        n_local = mesh.topology.index_map(2).size_local
+        X = mesh.geometry.x[compat.geometry_dofmap(mesh)].mean(axis=1)[:n_local]
+        crossing = np.zeros(n_local, bool)
+        cr = pm.membrane_cells.find(tags.CROSSING_SHELL)
+        crossing[cr[cr < n_local]] = True
+        self._crossing = np.flatnonzero(crossing)
+        r = max(0.25, 1.5 * self.spec.hx)
+        self._pole = np.flatnonzero(crossing & (np.abs(X[:, :2] - self.center).max(axis=1) <= r))
+        if self.comm.allreduce(len(self._pole)) == 0:
+            raise RuntimeError("no crossing round the pole")
+        # draw-in points: edge midpoints, tow corners (0,0),(L,W), free corners (L,0),(0,W)
+        L, W = self.spec.length, self.spec.width
+        groups = {
+            "drawin_edge": [(L / 2, 0), (L, W / 2), (L / 2, W), (0, W / 2)],
+            "drawin_corner_tow": [(0, 0), (L, W)],
+            "drawin_corner_free": [(L, 0), (0, W)],
+        }
+        Xn = self.nodes.X[:, :2]
+        self._drawin = {}
+        for key, pts in groups.items():
+            sel = [
+                i
+                for p in pts
+                for i in np.flatnonzero(np.linalg.norm(Xn - p, axis=1) < 1e-9 * self.spec.hx)
+            ]
+            self._drawin[key] = np.array(sel, np.int64)
+
+    # -- measures -------------------------------------------------------------------------
+    def _nodal_u(self) -> np.ndarray:
+        return self.system.u.x.array[: 3 * self.nodes.n_owned].reshape(-1, 3)
+
+    def wrinkling(self) -> float:
+        """Wrinkling indicator (deg): the largest angle between a shell's normal and the
+        mean normal at one of its nodes, over the shells not touching the punch.
+
+        A smooth surface of curvature radius ρ gives about (h / 2ρ) · 180/π (2.4° for the
+        punch's 2 in at h = 1/6 in; 0 flat); wrinkles at the scale of the mesh (normals
+        alternating from shell to shell) give tens of degrees.
+        """
+        mesh = self.preform.membrane
+        n_local = mesh.topology.index_map(2).size_local
+        _X, x = cell_node_positions(mesh, self.system.u)
+        x = x[:n_local]
+        nrm = np.cross(x[:, 3] - x[:, 0], x[:, 2] - x[:, 1])
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        V = self.system.Vs
+        acc = fem.Function(V)
+        dofs = V.dofmap.list[:n_local]
+        arr = acc.x.array.reshape(-1, 3)
+        np.add.at(arr, dofs.ravel(), np.repeat(nrm, dofs.shape[1], axis=0))
+        acc.x.scatter_reverse(_add())
+        acc.x.scatter_forward()
+        mean = acc.x.array.reshape(-1, 3)
+        mean = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+        cosang = np.einsum("ckj,cj->ck", mean[dofs], nrm)
+        ang = np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0))).max(axis=1)
+        g, _n, _H = self.punch.gap(x.reshape(-1, 3), self._load)
+        off = (g.reshape(-1, 4) > 1e-3 * self.spec.hx).all(axis=1)
+        local = float(ang[off].max()) if off.any() else 0.0
+        return self.comm.allreduce(local, op=MPI.MAX)
+
+    def measures(self) -> dict[str, float]:
+        comm = self.comm
+        sys_ = self.system
+        u = sys_.u.x.array
+        self._fiber_angle()
+        a = self.angle.x.array
+        s, n = comm.allreduce(float(a[self._pole].sum())), comm.allreduce(len(self._pole))
+        shear = np.abs(90.0 - a[self._crossing])
+        mesh = self.preform.membrane
+        n_local = mesh.topology.index_map(2).size_local
+        cj = corner_jacobians(mesh, sys_.u)[:n_local]
+        tow_eps = self._tow_strain()
+        un = self._nodal_u()
+        out = {
+            "punch_force": -float(self.contact.tool_force(u, self._load, self.punch)[2]),
+            "pole_half_angle": 0.5 * s / n,
+            "max_shear_angle": comm.allreduce(float(shear.max(initial=0.0)), op=MPI.MAX),
+            "min_jacobian": comm.allreduce(float(cj.min(initial=np.inf)), op=MPI.MIN),
+            "max_tow_strain": comm.allreduce(float(tow_eps.max(initial=-np.inf)), op=MPI.MAX),
+            "max_tool_penetration": self.contact.max_penetration(u, self._load),
+            "wrinkling": self.wrinkling(),
+        }
+        for key, sel in self._drawin.items():
+            radial = self.nodes.X[sel, :2] - self.center
+            radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+            inward = -np.einsum("ij,ij->i", un[sel, :2], radial)
+            tot = comm.allreduce(float(inward.sum()))
+            cnt = comm.allreduce(len(sel))
+            out[key] = tot / cnt if cnt else math.nan
+        return out
+
+    def _tow_strain(self) -> np.ndarray:
+        tow = self.system.tow
+        if not hasattr(self, "_eps_fn"):
+            self._eps_fn = fem.Function(tow.N_star.function_space)
+            pts = self._eps_fn.function_space.element.interpolation_points
+            pts = pts() if callable(pts) else pts
+            self._eps_expr = fem.Expression(tow.eps, pts)
+        self._eps_fn.interpolate(self._eps_expr)
+        n = self.preform.tows.topology.index_map(1).size_local
+        return self._eps_fn.x.array[:n]
+
+    # -- the load loop --------------------------------------------------------------------
+    @property
+    def _load(self) -> float:
+        return self.system._load
+
+    def _predict(self, x, target: float, first: bool):
+        if not first:
+            return
+        X, c = self.nodes.X, self.center
+        a = self.case.tools.holder_opening / 2
+        s = np.maximum(np.abs(X[:, 0] - c[0]), np.abs(X[:, 1] - c[1]))
+        with x.localForm() as xl:
+            xl.array[: 3 * len(X)].reshape(-1, 3)[:, 2] = target * np.maximum(0.0, 1 - s / a)
+
+    def run(self, on_step=None) -> RunOutcome:
+        """Run the punch travel; ``on_step(row, fields_due, newton_result)`` after each
+        converged step. Returns the outcome (status completed | failed)."""
+        case, sys_ = self.case, self.system
+        ld = case.loading
+        ctl = StepControl(
+            end=ld.max_penetration,
+            initial=ld.initial_step,
+            min_step=ld.min_step,
+            max_step=ld.max_step,
+            growth=case.solver.growth,
+            cutback=case.solver.cutback,
+            easy_iterations=case.solver.easy_iterations,
+            milestones=list(ld.levels()),
+        )
+        x = sys_.create_vector()
+        u_n = x.copy()
+        t0 = time.perf_counter()
+        step = total_its = attempts_total = attempts = 0
+        history: list[dict] = []
+        work = diss = 0.0
+        force_n = 0.0
+        status, reason = "completed", f"reached penetration {ld.max_penetration:g} in"
+        inertia_n = self.inertia.snapshot()
+        while not ctl.done:
+            target = ctl.next_target()
+            attempts += 1
+            attempts_total += 1
+            u_n.copy(x)
+            self.inertia.restore(inertia_n)
+            self.inertia.start_step((target - ctl.load) / ld.punch_speed)
+            self.contact.start_step(u_n.array_r)
+            self._predict(x, target, first=step == 0)
+            sys_.apply_bc_values(x, target)
+            sys_.tow.start_step()
+            sys_.medium.reset_step_stage()
+            res = self.newton.solve(x)
+            total_its += res.iterations
+            ok, why = res.converged, f"Newton: {res.reason} after {res.iterations} iterations"
+            for _ in range(case.solver.stage_passes):
+                if not ok:
+                    break
+                sys_.store(x)
+                if self.comm.allreduce(sys_.medium.update_step_stage()) == 0:
+                    break
+                sys_.tow.start_step()
+                again = self.newton.solve(x)
+                total_its += again.iterations
+                res.iterations += again.iterations
+                ok = again.converged
+                why = f"Newton (stage update): {again.reason} after {again.iterations} iterations"
+            if ok:
+                sys_.store(x)
+                mesh = self.preform.membrane
+                n_local = mesh.topology.index_map(2).size_local
+                cj = corner_jacobians(mesh, sys_.u)[:n_local]
+                min_cj = self.comm.allreduce(float(cj.min(initial=np.inf)), op=MPI.MIN)
+                if min_cj <= 0.0:
+                    ok, why = False, f"a quad turned non-convex (corner area ratio {min_cj:.3g})"
+            if not ok:
+                log.info("step to %.5f in rejected: %s", target, why)
+                if not ctl.reject():
+                    status = "failed"
+                    reason = f"step below loading.min_step at {ctl.load:.5g} in: {why}"
+                    break
+                continue
+            # accepted
+            kin, d_diss = self.inertia.finish_step(x.array_r)
+            inertia_n = self.inertia.snapshot()
+            sys_.medium.commit()
+            x.copy(u_n)
+            dd = target - ctl.load
+            ctl.accept(target, res.iterations)
+            step += 1
+            m = self.measures()
+            work += 0.5 * (force_n + m["punch_force"]) * dd
+            force_n = m["punch_force"]
+            diss += d_diss
+            row = {
+                "step": step,
+                "penetration": target,
+                **{k: m[k] for k in ("punch_force", "pole_half_angle", "max_shear_angle")},
+                "newton_iterations": res.iterations,
+                **{k: m[k] for k in HISTORY_COLUMNS[6:13]},
+                "punch_work": work,
+                "kinetic_energy": kin,
+                "dissipated_energy": diss,
+                "attempts": attempts,
+                "wall_time": time.perf_counter() - t0,
+            }
+            attempts = 0
+            history.append(row)
+            log.info(
+                "step %d: penetration %.4f in, punch force %.4g lbf, pole half angle %.2f deg, "
+                "%d iterations",
+                step, target, row["punch_force"], row["pole_half_angle"], res.iterations,
+            )  # fmt: skip
+            if on_step is not None:
+                on_step(row, ctl.is_milestone(target), res)
+        sys_.store(u_n)
+        return RunOutcome(
+            status=status,
+            reason=reason,
+            final_elongation=ctl.load,
+            steps=step,
+            newton_iterations=total_its,
+            attempts=attempts_total,
+            wall_time=time.perf_counter() - t0,
+            history=history,
+        )
+
+
+def _add():
+    import dolfinx.la as la
+
+    return la.InsertMode.add

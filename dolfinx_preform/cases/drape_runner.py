@@ -1,0 +1,174 @@
+"""Run the drape case into a run directory (as :func:`.runner.run_case` for the bias case).
+
+``DIR/history.csv``  one row per converged step (:data:`.drape.HISTORY_COLUMNS`), fsync'ed;
+``DIR/summary.json`` status, reason, final state, energy shares, largest penetration
+                     against the tow thickness, timings, units, the case;
+``DIR/case.toml``    the resolved case;
+``DIR/fields/``      displacement, fiber angle and shear angle per output step (VTX/XDMF);
+``DIR/drape.png``    oblique and top renders at the output levels, coloured by shear angle;
+``DIR/shear_map.png`` shear angle over the undeformed blank at the last output level;
+``DIR/curves.png``   punch force, draw-in and energies against the punch travel.
+
+Units: in, lbf, s, lbf·in, degrees.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from .. import __version__
+from ..config import case_to_dict, case_to_toml
+from ..results import (
+    HISTORY_FILE,
+    SUMMARY_FILE,
+    HistoryWriter,
+    discard_if_empty,
+    prepare_run_directory,
+    write_json_atomic,
+)
+from .runner import UNITS
+
+__all__ = ["run_drape"]
+
+
+def _gather_cells(run, values):
+    """Reference and current cyclic corners and one value per cell, on rank 0."""
+    from ..post.measures import cell_node_positions
+
+    mesh = run.preform.membrane
+    n = mesh.topology.index_map(2).size_local
+    X, x = cell_node_positions(mesh, run.system.u)
+    orig = mesh.topology.original_cell_index[:n]
+    parts = mesh.comm.gather((orig, X[:n], x[:n], values[:n]), root=0)
+    if mesh.comm.rank != 0:
+        return None
+    order = np.argsort(np.concatenate([p[0] for p in parts]))
+    cyc = [0, 1, 3, 2]
+    return {
+        "X": np.concatenate([p[1] for p in parts])[order][:, cyc],
+        "x": np.concatenate([p[2] for p in parts])[order][:, cyc],
+        "values": np.concatenate([p[3] for p in parts])[order],
+    }
+
+
+def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=None):
+    """Run the drape ``case`` into ``out``; returns ``(outcome, run_dir)``."""
+    import dolfinx.fem as fem
+
+    from .drape import HISTORY_COLUMNS, Drape
+
+    run_dir = prepare_run_directory(out, comm, restart=restart)
+    try:
+        t_setup = time.perf_counter()
+        run = Drape(case, comm)
+        t_setup = time.perf_counter() - t_setup
+    except BaseException:
+        discard_if_empty(run_dir, run_dir.created, comm)
+        raise
+    shear = fem.Function(run.angle.function_space, name="shear_angle")
+    frames: list[dict] = []
+    out_cfg = case.output
+    writer = None
+    if out_cfg.fields:
+        from ..post.fields import FieldWriter
+
+        writer = FieldWriter(
+            comm, Path(run_dir) / "fields", [run.system.u], [run.angle, shear], out_cfg.field_format
+        )
+    with HistoryWriter(Path(run_dir) / HISTORY_FILE, HISTORY_COLUMNS, comm) as history:
+        if comm.rank == 0:
+            (Path(run_dir) / "case.toml").write_text(case_to_toml(case))
+
+        def step_done(row, milestone, newton):
+            history.append(row)
+            due = milestone or row["step"] % out_cfg.every == 0
+            if due or milestone:
+                shear.x.array[:] = 90.0 - run.angle.x.array
+                shear.x.scatter_forward()
+            if due and writer is not None:
+                writer.write(row["penetration"])
+            if milestone and out_cfg.plots:
+                frame = _gather_cells(run, shear.x.array)
+                if frame is not None:
+                    frame["penetration"] = row["penetration"]
+                    frames.append(frame)
+            if on_step is not None:
+                on_step(row, milestone, newton)
+
+        try:
+            outcome = run.run(on_step=step_done)
+        finally:
+            if writer is not None:
+                writer.close()
+    last = outcome.history[-1] if outcome.history else {}
+    work = last.get("punch_work", 0.0)
+    thickness = case.tows.thickness
+    max_pen = max((r["max_tool_penetration"] for r in outcome.history), default=0.0)
+    summary = {
+        "case": case.case,
+        "status": outcome.status,
+        "reason": outcome.reason,
+        "final_penetration": outcome.final_elongation,
+        "final_punch_force": last.get("punch_force"),
+        "final_pole_half_angle": last.get("pole_half_angle"),
+        "final_max_shear_angle": last.get("max_shear_angle"),
+        "max_tow_strain": max((r["max_tow_strain"] for r in outcome.history), default=None),
+        "max_tool_penetration": max_pen,
+        "penetration_below_tow_thickness": bool(max_pen < thickness),
+        "contact_penalty_psi_per_in": run.penalty,
+        "kinetic_energy_share": (last.get("kinetic_energy", 0.0) / work) if work > 0 else None,
+        "dissipated_energy_share": (
+            (last.get("dissipated_energy", 0.0) / work) if work > 0 else None
+        ),
+        "max_kinetic_energy_share_after_first_output_level": _ke_share(outcome.history, case),
+        "steps": outcome.steps,
+        "newton_iterations": outcome.newton_iterations,
+        "attempts": outcome.attempts,
+        "wall_time": outcome.wall_time,
+        "setup_time": t_setup,
+        "time_in_newton": run.newton.solve_time,
+        "time_assembling_residual": run.system.timers["residual"],
+        "time_assembling_jacobian": run.system.timers["jacobian"],
+        "mesh": {
+            "shells": run.preform.counts()["shells"],
+            "trusses": run.preform.counts()["trusses"],
+        },
+        "mpi_ranks": comm.size,
+        "units": {**UNITS, "energy": "lbf·in", "penetration": "in"},
+        "version": __version__,
+        "parameters": case_to_dict(case),
+    }
+    write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
+    if out_cfg.plots and comm.rank == 0 and outcome.history:
+        _plots(run, outcome, frames, Path(run_dir))
+    return outcome, run_dir
+
+
+def _ke_share(history, case) -> float | None:
+    """Largest kinetic energy / punch work from the first output level on."""
+    first = case.loading.levels()[0]
+    shares = [
+        r["kinetic_energy"] / r["punch_work"]
+        for r in history
+        if r["penetration"] >= first - 1e-12 and r["punch_work"] > 0
+    ]
+    return max(shares) if shares else None
+
+
+def _plots(run, outcome, frames, run_dir: Path):
+    from ..post.drape_plots import plot_drape_curves, plot_shear_map, render_drape
+
+    hist = {k: np.array([r[k] for r in outcome.history]) for k in outcome.history[0]}
+    spec = run.spec
+    title = (
+        f"drape {spec.length:g} × {spec.width:g} in, cell {spec.hx:.4g} in, punch radius "
+        f"{run.case.tools.punch_radius:g} in: {outcome.status}"
+    )
+    plot_drape_curves(hist, run_dir / "curves.png", title=title)
+    if frames:
+        render_drape(frames, run_dir / "drape.png", title=title)
+        plot_shear_map(frames[-1], run_dir / "shear_map.png", title=title)

@@ -1,0 +1,114 @@
+"""The hemisphere drape (issue 4) on a reduced blank: symmetry, physics sanity, outputs,
+serial == parallel. The thesis-size run is ``benchmarks/drape.py``."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from dolfinx_preform.cases.drape import HISTORY_COLUMNS, Drape
+from dolfinx_preform.cli import main
+from dolfinx_preform.config import load_case
+from dolfinx_preform.results import read_history
+
+#: The reduced drape of CI: cell 1/2 in (256 + 256 elements), the punch to 0.2 in.
+REDUCED = {"mesh.cell": "0.5", "loading.max_penetration": "0.2", "loading.output_levels": "[0.1]"}
+
+
+def _case(**extra):
+    sets = {**REDUCED, **extra}
+    return load_case("drape", overrides=[f"{k}={v}" for k, v in sets.items()])
+
+
+@pytest.fixture(scope="module")
+def reduced():
+    run = Drape(_case(), MPI.COMM_WORLD)
+    outcome = run.run()
+    X = run.nodes.X
+    u = run._nodal_u()
+    comm = MPI.COMM_WORLD
+    X = np.concatenate(comm.allgather(X))
+    u = np.concatenate(comm.allgather(u))
+    return run, outcome, X, u
+
+
+def _mirror_error(X, u, mapX, mapU):
+    """max |u(map X) − mapU(u(X))| / max |u| over all nodes."""
+    key = {tuple(np.round(p[:2], 9)): i for i, p in enumerate(X)}
+    img = np.array([key[tuple(np.round(mapX(p)[:2], 9))] for p in X])
+    return np.abs(u[img] - mapU(u)).max() / np.abs(u).max()
+
+
+def test_reduced_drape_converges_and_is_physical(reduced):
+    _run, outcome, _X, u = reduced
+    assert outcome.status == "completed", outcome.reason
+    h = outcome.history
+    assert h[-1]["penetration"] == pytest.approx(0.2)
+    assert all(r["min_jacobian"] > 0 for r in h)  # every quad convex
+    assert all(r["max_tow_strain"] < 1e-3 for r in h)  # issue 4: no tow strains > 1e-3
+    assert all(r["max_tool_penetration"] < 0.016 for r in h)  # below the tow thickness
+    assert all(abs(r["pole_half_angle"] - 45.0) < 0.5 for r in h)  # tows at the pole ±1°
+    assert all(r["punch_force"] > 0 for r in h[1:])
+    # the blank is drawn in and lifted by the punch: the pole rises with it
+    assert h[-1]["drawin_edge"] > 0
+    assert u[:, 2].max() == pytest.approx(0.2, abs=1e-3)
+
+
+def test_reduced_drape_keeps_the_checkerboard_symmetries(reduced):
+    """The two diagonal mirrors and the 180° rotation about the punch axis map the
+    discrete checkerboard (tows and node colours) onto itself: the solution keeps them to
+    1e-6 relative (issue 4)."""
+    run, _outcome, X, u = reduced
+    L, W = run.spec.length, run.spec.width
+    errs = {
+        "diagonal": _mirror_error(
+            X, u, lambda p: np.array([p[1], p[0], 0]), lambda v: v[:, [1, 0, 2]]
+        ),
+        "anti-diagonal": _mirror_error(
+            X,
+            u,
+            lambda p: np.array([W - p[1], L - p[0], 0]),
+            lambda v: np.column_stack([-v[:, 1], -v[:, 0], v[:, 2]]),
+        ),
+        "rotation": _mirror_error(
+            X,
+            u,
+            lambda p: np.array([L - p[0], W - p[1], 0]),
+            lambda v: np.column_stack([-v[:, 0], -v[:, 1], v[:, 2]]),
+        ),
+    }
+    assert max(errs.values()) < 1e-6, errs
+
+
+def test_serial_and_parallel_drape_histories_agree():
+    """The same history on COMM_SELF and on COMM_WORLD (1e-8 relative)."""
+    case = _case(**{"loading.max_penetration": "0.1", "loading.output_levels": "[0.05]"})
+    runs = {
+        name: Drape(case, comm).run()
+        for name, comm in (("self", MPI.COMM_SELF), ("world", MPI.COMM_WORLD))
+    }
+    a, b = runs["self"], runs["world"]
+    assert a.status == b.status == "completed"
+    assert a.steps == b.steps
+    for col in ("punch_force", "pole_half_angle", "max_shear_angle", "drawin_edge"):
+        x = np.array([r[col] for r in a.history])
+        y = np.array([r[col] for r in b.history])
+        # punch forces ~1e-4 lbf: absolute floor 1e-12 lbf
+        np.testing.assert_allclose(y, x, rtol=1e-8, atol=1e-12, err_msg=col)
+
+
+def test_preform_run_drape_writes_its_results(shared_tmp):
+    out = shared_tmp / "drape"
+    sets = [a for k, v in REDUCED.items() for a in ("--set", f"{k}={v}")]
+    rc = main(["run", "drape", "--out", str(out), "--quiet", *sets])
+    assert rc == 0
+    hist = read_history(out / "history.csv")
+    assert list(hist) == HISTORY_COLUMNS
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    assert summary["penetration_below_tow_thickness"] is True
+    assert summary["units"]["force"] == "lbf"
+    for name in ("case.toml", "curves.png", "drape.png", "shear_map.png"):
+        assert (Path(out) / name).is_file(), name
