@@ -54,6 +54,7 @@ __all__ = [
     "central_zone_length",
     "pin_jointed_half_angle",
     "pin_jointed_lock_elongation",
+    "pin_jointed_net_on_sphere",
     "shear_angle",
     "zone_of_shear",
 ]
@@ -167,3 +168,78 @@ def zone_of_shear(shear_angle, central_shear_angle: float):
     zone = np.where(r < 0.25, 1, np.where(r < 0.75, 2, 3))
     zone = np.where(np.isnan(g), 0, zone).astype(np.int64)
     return zone[()]
+
+
+def pin_jointed_net_on_sphere(radius: float, spacing: float, n: int):
+    """The pin-jointed net (Mack & Taylor's "fishnet") draped on a sphere.
+
+    Two inextensible tows cross at the pole at 90° and follow great circles (the
+    generators); every other crossing (i, j) is the point of the sphere at distance
+    ``spacing`` (in, chord) from crossings (i−1, j) and (i, j−1), away from (i−1, j−1).
+    The net is built over |i|, |j| ≤ n in all four quadrants, as far as it stays on the
+    upper hemisphere.
+
+    Returns ``(ij, P, shear)``: the integer crossing indices (m, 2), their positions
+    (m, 3, centre of the sphere at the origin, pole at +z) and the shear angle there
+    (deg, |90° − the angle between the tows| from central differences along both
+    tows, NaN where a neighbour is missing). In the
+    undeformed ±45° blank, crossing (i, j) sits at spacing · (i e₊ + j e₋) from the pole,
+    e± the tow directions, so i = −j is the blank's x axis (the most sheared line) and
+    j = 0 a generator (no shear). Units: in, degrees.
+    """
+    R, a = float(radius), float(spacing)
+    if not 0 < a < R:
+        raise ValueError("spacing must be in (0, radius)")
+    pts: dict[tuple[int, int], np.ndarray] = {(0, 0): np.array([0.0, 0.0, R])}
+    e = (np.array([1.0, 1.0, 0.0]) / np.sqrt(2), np.array([-1.0, 1.0, 0.0]) / np.sqrt(2))
+    phi = 2 * np.arcsin(a / (2 * R))  # the angle a chord of length a subtends
+    for k in range(1, n + 1):
+        for sgn in (1, -1):
+            ang = k * phi
+            if ang > np.pi / 2:
+                break
+            for fam in (0, 1):
+                p = R * (np.cos(ang) * np.array([0, 0, 1.0]) + np.sin(ang) * sgn * e[fam])
+                pts[(sgn * k, 0) if fam == 0 else (0, sgn * k)] = p
+    for si in (1, -1):
+        for sj in (1, -1):
+            for i in range(1, n + 1):
+                for j in range(1, n + 1):
+                    a1 = pts.get((si * (i - 1), sj * j))
+                    a2 = pts.get((si * i, sj * (j - 1)))
+                    a0 = pts.get((si * (i - 1), sj * (j - 1)))
+                    if a1 is None or a2 is None or a0 is None:
+                        continue
+                    p = _third_node(a1, a2, a0, R, a)
+                    if p is not None and p[2] > 0:
+                        pts[(si * i, sj * j)] = p
+    ij = np.array(sorted(pts), dtype=int)
+    P = np.array([pts[tuple(k)] for k in ij])
+    shear = np.full(len(ij), np.nan)
+    for m, (i, j) in enumerate(ij):  # central differences along both tows
+        nb = [pts.get(k) for k in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1))]
+        if any(p is None for p in nb):
+            continue
+        d1, d2 = nb[0] - nb[1], nb[2] - nb[3]
+        c = d1 @ d2 / (np.linalg.norm(d1) * np.linalg.norm(d2))
+        shear[m] = abs(90.0 - np.degrees(np.arccos(np.clip(c, -1, 1))))
+    return ij, P, shear
+
+
+def _third_node(p1, p2, p0, R, a):
+    """The point on the sphere |p| = R at distance a from p1 and p2, away from p0."""
+    # |p|² = R², |p − p1|² = a², |p − p2|² = a²  →  p·p1 = p·p2 = R² − a²/2
+    c = R * R - a * a / 2
+    n = np.cross(p1, p2)
+    nn = n @ n
+    if nn < 1e-30:
+        return None
+    # p = α p1 + β p2 + γ n with p·p1 = p·p2 = c
+    G = np.array([[p1 @ p1, p1 @ p2], [p1 @ p2, p2 @ p2]])
+    al, be = np.linalg.solve(G, [c, c])
+    q = al * p1 + be * p2
+    g2 = (R * R - q @ q) / nn
+    if g2 < 0:
+        return None
+    cands = [q + s * np.sqrt(g2) * n for s in (1, -1)]
+    return max(cands, key=lambda p: np.linalg.norm(p - p0))

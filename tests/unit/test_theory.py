@@ -157,3 +157,22 @@ def test_zone_of_shear_needs_a_sheared_centre(g3):
     with pytest.raises(InputError) as e:
         zone_of_shear([1.0, 2.0], g3)
     assert e.value.field == "central_shear_angle"
+
+
+def test_pin_jointed_net_on_a_sphere_is_inextensible_and_sheared_off_the_generators():
+    from dolfinx_preform.post.theory import pin_jointed_net_on_sphere
+
+    R, a = 2.0, 0.1
+    ij, P, shear = pin_jointed_net_on_sphere(R, a, 30)
+    assert np.allclose(np.linalg.norm(P, axis=1), R)  # on the sphere
+    where = {tuple(k): m for m, k in enumerate(ij)}
+    for (i, j), m in where.items():  # every tow segment keeps its length
+        for nb in ((i + 1, j), (i, j + 1)):
+            if nb in where:
+                assert np.linalg.norm(P[where[nb]] - P[m]) == pytest.approx(a, rel=1e-9)
+    axis = [where[(k, -k)] for k in range(0, 16) if (k, -k) in where]
+    s = shear[axis]
+    assert s[0] < 0.1 and np.all(np.diff(s) > 0)  # grows away from the pole along x
+    # the four quadrants are mirror images (the net's own symmetry)
+    assert shear[where[(10, -10)]] == pytest.approx(shear[where[(-10, 10)]], rel=1e-9)
+    assert shear[where[(10, 10)]] == pytest.approx(shear[where[(10, -10)]], rel=1e-9)
