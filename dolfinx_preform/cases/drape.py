@@ -278,6 +278,63 @@ class Drape:
             out[key] = tot / cnt if cnt else math.nan
         return out
 
+    def gathered_nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(X, u) of every node of the blank on every rank (reference positions and
+        displacements, in)."""
+        X = np.concatenate(self.comm.allgather(self.nodes.X))
+        u = np.concatenate(self.comm.allgather(self._nodal_u()))
+        return X, u
+
+    def symmetry_errors(self) -> dict[str, float]:
+        """max |u(g X) − g u(X)| / max |u| for the blank's symmetries g about the punch
+        axis: the two diagonal mirrors and the 180° rotation map the checkerboard onto
+        itself (exact); the x and y mirrors swap the tow families onto the other node
+        colour (approximate)."""
+        X, u = self.gathered_nodes()
+        L, W = self.spec.length, self.spec.width
+        key = {tuple(np.round(p[:2], 9)): i for i, p in enumerate(X)}
+
+        def err(mapX, mapU):
+            img = np.array([key.get(tuple(np.round(mapX(p), 9)), -1) for p in X])
+            ok = img >= 0
+            return float(np.abs(u[img[ok]] - mapU(u[ok])).max() / max(np.abs(u).max(), 1e-300))
+
+        def flip(sx, sy, swap):
+            def f(v):
+                w = v[:, [1, 0, 2]] if swap else v.copy()
+                w[:, 0] *= sx
+                w[:, 1] *= sy
+                return w
+
+            return f
+
+        return {
+            "diagonal_mirror": err(lambda p: (p[1], p[0]), flip(1, 1, True)),
+            "antidiagonal_mirror": err(lambda p: (W - p[1], L - p[0]), flip(-1, -1, True)),
+            "rotation_180": err(lambda p: (L - p[0], W - p[1]), flip(-1, -1, False)),
+            "x_mirror": err(lambda p: (L - p[0], p[1]), flip(-1, 1, False)),
+            "y_mirror": err(lambda p: (p[0], W - p[1]), flip(1, -1, False)),
+        }
+
+    def axis_shear(self) -> tuple[np.ndarray, np.ndarray]:
+        """Shear angle (deg) of the crossings on the punch along the blank's x axis
+        through the pole, against their reference distance from the pole (in); gathered
+        on every rank, sorted by distance."""
+        mesh = self.preform.membrane
+        n_local = mesh.topology.index_map(2).size_local
+        X, x = cell_node_positions(mesh, self.system.u)
+        X, x = X[:n_local], x[:n_local]
+        Xc = X.mean(axis=1)[:, :2] - self.center
+        g, _n, _H = self.punch.gap(x.reshape(-1, 3), self._load)
+        on = (g.reshape(-1, 4) < 1e-3 * self.spec.hx).all(axis=1)
+        crossing = np.zeros(n_local, bool)
+        crossing[self._crossing] = True
+        sel = on & crossing & (np.abs(Xc[:, 1]) <= 0.51 * self.spec.hx)
+        r = np.concatenate(self.comm.allgather(np.linalg.norm(Xc[sel], axis=1)))
+        s = np.concatenate(self.comm.allgather(np.abs(90.0 - self.angle.x.array[:n_local][sel])))
+        order = np.argsort(r)
+        return r[order], s[order]
+
     def _tow_strain(self) -> np.ndarray:
         tow = self.system.tow
         if not hasattr(self, "_eps_fn"):
@@ -303,9 +360,10 @@ class Drape:
         with x.localForm() as xl:
             xl.array[: 3 * len(X)].reshape(-1, 3)[:, 2] = target * np.maximum(0.0, 1 - s / a)
 
-    def run(self, on_step=None) -> RunOutcome:
+    def run(self, on_step=None, wall_budget: float | None = None) -> RunOutcome:
         """Run the punch travel; ``on_step(row, fields_due, newton_result)`` after each
-        converged step. Returns the outcome (status completed | failed)."""
+        converged step. Returns the outcome (status completed | failed, or ``stopped``
+        when ``wall_budget`` seconds of load loop are spent)."""
         case, sys_ = self.case, self.system
         ld = case.loading
         ctl = StepControl(
@@ -402,6 +460,11 @@ class Drape:
             )  # fmt: skip
             if on_step is not None:
                 on_step(row, ctl.is_milestone(target), res)
+            spent = self.comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+            if wall_budget is not None and spent > wall_budget and not ctl.done:
+                status = "stopped"
+                reason = f"wall budget {wall_budget:g} s spent at {ctl.load:.5g} in"
+                break
         sys_.store(u_n)
         return RunOutcome(
             status=status,

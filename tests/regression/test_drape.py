@@ -26,19 +26,8 @@ def _case(**extra):
 def reduced():
     run = Drape(_case(), MPI.COMM_WORLD)
     outcome = run.run()
-    X = run.nodes.X
-    u = run._nodal_u()
-    comm = MPI.COMM_WORLD
-    X = np.concatenate(comm.allgather(X))
-    u = np.concatenate(comm.allgather(u))
+    X, u = run.gathered_nodes()
     return run, outcome, X, u
-
-
-def _mirror_error(X, u, mapX, mapU):
-    """max |u(map X) − mapU(u(X))| / max |u| over all nodes."""
-    key = {tuple(np.round(p[:2], 9)): i for i, p in enumerate(X)}
-    img = np.array([key[tuple(np.round(mapX(p)[:2], 9))] for p in X])
-    return np.abs(u[img] - mapU(u)).max() / np.abs(u).max()
 
 
 def test_reduced_drape_converges_and_is_physical(reduced):
@@ -59,27 +48,12 @@ def test_reduced_drape_converges_and_is_physical(reduced):
 def test_reduced_drape_keeps_the_checkerboard_symmetries(reduced):
     """The two diagonal mirrors and the 180° rotation about the punch axis map the
     discrete checkerboard (tows and node colours) onto itself: the solution keeps them to
-    1e-6 relative (issue 4)."""
-    run, _outcome, X, u = reduced
-    L, W = run.spec.length, run.spec.width
-    errs = {
-        "diagonal": _mirror_error(
-            X, u, lambda p: np.array([p[1], p[0], 0]), lambda v: v[:, [1, 0, 2]]
-        ),
-        "anti-diagonal": _mirror_error(
-            X,
-            u,
-            lambda p: np.array([W - p[1], L - p[0], 0]),
-            lambda v: np.column_stack([-v[:, 1], -v[:, 0], v[:, 2]]),
-        ),
-        "rotation": _mirror_error(
-            X,
-            u,
-            lambda p: np.array([L - p[0], W - p[1], 0]),
-            lambda v: np.column_stack([-v[:, 0], -v[:, 1], v[:, 2]]),
-        ),
-    }
-    assert max(errs.values()) < 1e-6, errs
+    1e-6 relative (issue 4). The x and y mirrors do not (they swap the tow families)."""
+    run = reduced[0]
+    errs = run.symmetry_errors()
+    exact = ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")
+    assert max(errs[k] for k in exact) < 1e-6, errs
+    assert errs["x_mirror"] > 1e-6  # the check can fail: the approximate ones break it
 
 
 def test_serial_and_parallel_drape_histories_agree():

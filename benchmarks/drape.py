@@ -1,0 +1,131 @@
+"""Benchmark: the thesis hemisphere drape (issue 4), run implicitly end to end.
+
+    .venv/bin/python benchmarks/drape.py [--cell 1/6] [--to 2.5] [--set KEY=VALUE ...]
+    .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/drape.py
+
+Runs the drape case (the thesis case by default, :class:`~dolfinx_preform.cases.drape.Drape`)
+and reports: status and the penetration reached; steps, Newton iterations and the
+split of the wall time (load loop, residual and Jacobian assembly, the rest of Newton =
+linear solves); punch force at the thesis' 0.25 / 1.0 / 2.25 in and at the end; the
+largest tow strain and tool penetration; the kinetic and dissipated energy shares of the
+punch work; the wrinkling indicator; the symmetry errors (diagonal mirrors and 180°
+rotation exact, x/y mirrors approximate); the shear angle along the x axis through the
+pole on the punch against the pin-jointed net on the sphere
+(:func:`~dolfinx_preform.post.theory.pin_jointed_net_on_sphere`). Written to
+benchmarks/results/drape.json (merged by key); for the pictures run
+``preform run drape --out DIR``.
+Units: in, lbf, lbf·in, s, degrees.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from fractions import Fraction
+from pathlib import Path
+
+import dolfinx_solver  # noqa: F401
+import numpy as np
+from mpi4py import MPI
+
+from dolfinx_preform.cases.drape import Drape
+from dolfinx_preform.config import load_case
+from dolfinx_preform.post.theory import pin_jointed_net_on_sphere
+
+comm = MPI.COMM_WORLD
+HERE = Path(__file__).resolve().parent
+OUT = HERE / "results" / "drape.json"
+
+
+def say(*a):
+    if comm.rank == 0:
+        print(*a, flush=True)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--cell", default="1/6")
+    p.add_argument("--to", type=float, default=2.5)
+    p.add_argument("--set", action="append", default=[])
+    p.add_argument("--budget", type=float, default=None, help="stop after this many s")
+    args = p.parse_args()
+    cell = float(Fraction(args.cell))
+    sets = [f"mesh.cell={cell!r}", f"loading.max_penetration={args.to!r}", *args.set]
+    case = load_case("drape", overrides=sets)
+    run = Drape(case, comm)
+    t_setup = run.newton.solve_time
+
+    def progress(row, milestone, newton):
+        say(
+            f"step {row['step']:4d}  d = {row['penetration']:.4f} in  force "
+            f"{row['punch_force']:.4g} lbf  Newton {row['newton_iterations']:2d}  "
+            f"wrinkling {row['wrinkling']:.1f}°  {row['wall_time']:.1f} s"
+        )
+
+    outcome = run.run(on_step=progress, wall_budget=args.budget)
+    h = outcome.history
+    d = np.array([r["penetration"] for r in h])
+
+    def at(level, key):
+        i = np.flatnonzero(np.isclose(d, level))
+        return float(h[i[0]][key]) if len(i) else None
+
+    r_sim, s_sim = run.axis_shear()
+    R = case.tools.punch_radius
+    ij, _P, s_net = pin_jointed_net_on_sphere(R, 0.05, 60)
+    axis = (ij[:, 0] == -ij[:, 1]) & np.isfinite(s_net)
+    r_net = 0.05 * np.sqrt(2) * np.abs(ij[axis, 0])
+    order = np.argsort(r_net)
+    s_ref = np.interp(r_sim, r_net[order], s_net[axis][order], right=np.nan)
+    last = h[-1] if h else {}
+    work = last.get("punch_work", 0.0)
+    its = outcome.newton_iterations
+    sys_ = run.system
+    rec = {
+        "cell": args.cell,
+        "sets": args.set,
+        "ranks": comm.size,
+        "shells": run.preform.counts()["shells"],
+        "trusses": run.preform.counts()["trusses"],
+        "status": outcome.status,
+        "reason": outcome.reason,
+        "reached_in": outcome.final_elongation,
+        "steps": outcome.steps,
+        "attempts": outcome.attempts,
+        "newton_iterations": its,
+        "wall_load_loop_s": outcome.wall_time,
+        "time_per_iteration_ms": 1e3 * outcome.wall_time / max(its, 1),
+        "residual_assembly_ms_per_call": 1e3
+        * sys_.timers["residual"]
+        / max(sys_.counts["residual"], 1),
+        "jacobian_assembly_ms_per_call": 1e3
+        * sys_.timers["jacobian"]
+        / max(sys_.counts["jacobian"], 1),
+        "newton_other_s (linear solves)": run.newton.solve_time
+        - t_setup
+        - sys_.timers["residual"]
+        - sys_.timers["jacobian"],
+        "punch_force_lbf": {f"{lv:g}": at(lv, "punch_force") for lv in (0.25, 1.0, 2.25, 2.5)},
+        "final": {k: last.get(k) for k in last},
+        "max_tow_strain": max((r["max_tow_strain"] for r in h), default=None),
+        "max_tool_penetration_in": max((r["max_tool_penetration"] for r in h), default=None),
+        "kinetic_energy_share_final": last.get("kinetic_energy", 0) / work if work else None,
+        "dissipated_energy_share_final": last.get("dissipated_energy", 0) / work if work else None,
+        "max_wrinkling_deg": max((r["wrinkling"] for r in h), default=None),
+        "symmetry_errors": run.symmetry_errors(),
+        "axis_shear_vs_pin_jointed_net": [
+            {"r_in": float(a), "shear_deg": float(b), "pin_jointed_deg": float(c)}
+            for a, b, c in zip(r_sim, s_sim, s_ref, strict=True)
+        ],
+    }
+    say(
+        json.dumps({k: v for k, v in rec.items() if k != "axis_shear_vs_pin_jointed_net"}, indent=1)
+    )
+    if comm.rank == 0:
+        data = json.loads(OUT.read_text()) if OUT.exists() else {}
+        data[f"cell={args.cell} to={args.to:g} np={comm.size} {' '.join(args.set)}".strip()] = rec
+        OUT.write_text(json.dumps(data, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
