@@ -93,7 +93,7 @@ def test_defaults_are_the_thesis_bias_extension_case():
     assert s.petsc_options == {}
     o = c.output
     assert (o.fields, o.plots, o.field_format, o.every) == (True, True, "vtx", 1)
-    assert CASES == {"bias-extension": BiasExtensionCase}
+    assert CASES["bias-extension"] is BiasExtensionCase
 
 
 def test_tow_area_assumes_an_ellipse_by_default():
@@ -360,7 +360,7 @@ def test_file_errors(shared_tmp, comm):
 
 def test_unknown_case_name():
     with pytest.raises(InputError) as ei:
-        load_case("drape")
+        load_case("double-dome")
     assert "bias-extension" in assert_one_error(ei, "case")
 
 
@@ -676,3 +676,37 @@ def test_valid_loading_never_raises(top, levels, steps):
         max_elongation=top, output_levels=levels, min_step=lo_step, initial_step=mid, max_step=hi
     )
     assert lo.levels() == sorted({*levels, top})
+
+
+def test_drape_defaults_are_the_thesis_hemisphere_case():
+    from dolfinx_preform.config import DrapeCase
+
+    c = load_case("drape")
+    assert c == DrapeCase() and CASES["drape"] is DrapeCase
+    spec = c.mesh.spec()
+    assert (spec.nx, spec.ny, spec.num_quads) == (48, 48, 2304)  # 2304 shells (BRIEF §4)
+    t = c.tools
+    assert (t.punch_radius, t.holder_size, t.holder_opening) == (2.0, 10.0, 6.0)
+    assert c.loading.max_penetration == 2.5
+    assert c.loading.output_levels == (0.25, 1.0, 2.25, 2.5)  # the thesis' shapes + the end
+    assert c.tows.compression_ratio == 0.0  # dry tows go slack in compression
+    assert t.friction == 0.0  # free to slide between the plates
+
+
+@pytest.mark.parametrize(
+    "key, value, field",
+    [
+        ("tools.holder_opening", "3", "tools.holder_opening"),  # narrower than the punch
+        ("tools.holder_size", "7", "tools.holder_size"),  # smaller than the blank
+        ("tools.punch_radius", "-1", "tools.punch_radius"),
+        ("tows.compression_ratio", "1.5", "tows.compression_ratio"),
+        ("loading.max_penetration", "0", "loading.max_penetration"),
+        ("loading.max_step", "5", "loading.max_step"),
+        ("tools.friction", "-0.1", "tools.friction"),
+        ("tools.punch", "1", "tools.punch"),
+    ],
+)
+def test_bad_drape_inputs_name_the_field(key, value, field):
+    with pytest.raises(InputError) as e:
+        load_case("drape", overrides=[f"{key}={value}"])
+    assert e.value.field == field, str(e.value)
