@@ -20,6 +20,22 @@ Runs, after a JIT warm-up:
 and the target step (½ ×) with the selective mass, and against the loading time with
 the lumped mass and conventional mass scaling (runs beyond ``--max-steps`` skipped).
 
+The issue's speed benchmark is the thesis case both ways, each to its kinematic limit
+(the thesis formulation stops at 19.7 % on this mesh), with the lumped mass measured over
+a few thousand steps for the projection::
+
+    .venv/bin/python benchmarks/explicit_bias_extension.py --to 0.25 --lumped-steps 2000
+    .venv/bin/python benchmarks/explicit_bias_extension.py --to 0.25 --refine-implicit 0.005
+
+(the second adds the implicit run with load steps of at most 0.5 % to the same entry:
+past jamming the implicit run carries a load-step error, see ``implicit_refined``).
+
+"Equal accuracy": the explicit run at the default settings (selective mass at half the
+membrane's step, the quasi-static loading time) is converged, by the study of
+``benchmarks/explicit_convergence.py``, to well below the 3 % / 0.5° by which the
+implicit run is tested against it; ``implicit_vs_explicit`` gives how far the two curves
+are apart over the common range (relative L2 of the force, largest angle difference).
+
 Results are printed and written to ``benchmarks/results/explicit_bias_extension[_npN].json``
 under ``runs["cell C, to E[, convergence]"]`` (other entries kept). Units: s, lbf, degrees,
 lbf·in.
@@ -40,8 +56,11 @@ from mpi4py import MPI
 from dolfinx_preform.cases.bias_extension import BiasExtension
 from dolfinx_preform.cases.bias_extension_explicit import ExplicitBiasExtension
 from dolfinx_preform.config import load_case
+from dolfinx_preform.references import compare
 
 comm = MPI.COMM_WORLD
+#: elongation between the explicit history rows (``--row-interval``)
+ROW_INTERVAL = 0.005
 
 
 def say(*a):
@@ -57,9 +76,12 @@ def _case(cell: float, to: float):
 
 def implicit(cell: float, to: float) -> dict:
     b = BiasExtension(_case(cell, to), comm)
+    cpu = time.process_time()
     out = b.run()
+    cpu = time.process_time() - cpu
     end = out.history[-1]
     return {
+        "cpu_s": cpu,
         "status": out.status,
         "final_elongation": out.final_elongation,
         "steps": out.steps,
@@ -74,11 +96,14 @@ def implicit(cell: float, to: float) -> dict:
 
 def explicit(cell: float, to: float, **kw) -> dict:
     t = time.perf_counter()
-    run = ExplicitBiasExtension(_case(cell, to), comm, **kw)
+    run = ExplicitBiasExtension(_case(cell, to), comm, row_interval=ROW_INTERVAL, **kw)
     setup = time.perf_counter() - t
+    cpu = time.process_time()
     out = run.run()
+    cpu = time.process_time() - cpu
     end = out.history[-1] if out.history else {}
     return {
+        "cpu_s": cpu,
         "options": {k: v for k, v in kw.items()},
         "status": out.status,
         "reason": out.reason,
@@ -117,6 +142,58 @@ def show(name: str, r: dict, ref: dict):
     )
 
 
+def _results_path() -> Path:
+    name = "explicit_bias_extension" + (f"_np{comm.size}" if comm.size > 1 else "") + ".json"
+    return Path(__file__).parent / "results" / name
+
+
+def refine_implicit(args):
+    """The implicit run with smaller load steps against the stored explicit history: how
+    much of the implicit-explicit gap is the implicit run's load-step error."""
+    path = _results_path()
+    key = f"cell {args.cell}, to {args.to:g}"
+    data = json.loads(path.read_text())
+    entry = data["runs"][key]
+    ms = args.refine_implicit
+    case = load_case(
+        "bias-extension",
+        overrides=[
+            f"mesh.cell={float(Fraction(args.cell))!r}",
+            f"loading.max_elongation={args.to}",
+            f"loading.max_step={ms}",
+        ],
+    )
+    implicit(float(Fraction(args.cell)), 0.01)  # JIT warm-up
+    b = BiasExtension(case, comm)
+    cpu = time.process_time()
+    out = b.run()
+    cpu = time.process_time() - cpu
+    c = compare(out.history, entry["selective"]["history"]).as_dict()
+    r = {
+        "max_step": ms,
+        "status": out.status,
+        "final_elongation": out.final_elongation,
+        "steps": out.steps,
+        "newton_iterations": out.newton_iterations,
+        "wall_s": out.wall_time,
+        "cpu_s": cpu,
+        "implicit_vs_explicit": c,
+        "explicit_cpu_ratio": entry["selective"]["cpu_s"] / cpu,
+        "history": out.history,
+    }
+    say(
+        f"implicit, max_step {ms:g}: {out.status} at {100 * out.final_elongation:.2f} %, "
+        f"{out.steps} steps, {out.newton_iterations} Newton iterations, {out.wall_time:.1f} s "
+        f"(CPU {cpu:.1f} s); vs explicit force L2 {100 * c['force_rel_l2']:.3f} %, angle "
+        f"{c['angle_max_diff_deg']:.3f} deg (to {100 * c['common_end']:.2f} %); explicit / "
+        f"this CPU time {r['explicit_cpu_ratio']:.1f}"
+    )
+    entry.setdefault("implicit_refined", {})[f"max_step {ms:g}"] = r
+    if comm.rank == 0:
+        path.write_text(json.dumps(data, indent=1, default=float))
+        say(f"written {path} [{key}]")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cell", default="1/6")
@@ -128,7 +205,19 @@ def main():
     ap.add_argument("--convergence", action="store_true")
     ap.add_argument("--max-steps", type=int, default=60000)
     ap.add_argument("--no-lumped", action="store_true")
+    ap.add_argument("--row-interval", type=float, default=0.005)
+    ap.add_argument(
+        "--refine-implicit",
+        type=float,
+        metavar="MAX_STEP",
+        help="only run the implicit case again with loading.max_step = MAX_STEP and compare "
+        "it with the explicit run stored for --cell/--to (added to that entry)",
+    )
     args = ap.parse_args()
+    if args.refine_implicit:
+        return refine_implicit(args)
+    global ROW_INTERVAL
+    ROW_INTERVAL = args.row_interval
     cell = float(Fraction(args.cell))
     to = args.to
     T = args.loading_time or 1.5 * math.sqrt((2.0 / 3.0) / cell)
@@ -160,7 +249,17 @@ def main():
     sel = explicit(cell, to, loading_time=T, selective_mass=target)
     show(f"selective mass, T = {T:.3g} s", sel, ref)
     sel["wall_ratio_to_implicit"] = sel["wall_s"] / ref["wall_s"]
-    say(f"  explicit / implicit wall time: {sel['wall_ratio_to_implicit']:.1f}")
+    # CPU time of this process: less sensitive to other jobs on a shared machine
+    sel["cpu_ratio_to_implicit"] = sel["cpu_s"] / ref["cpu_s"]
+    # accuracy: the two curves over their common range (each run stops at its limit)
+    sel["implicit_vs_explicit"] = compare(ref["history"], sel["history"]).as_dict()
+    c = sel["implicit_vs_explicit"]
+    say(
+        f"  explicit / implicit wall time: {sel['wall_ratio_to_implicit']:.1f} (CPU time "
+        f"{sel['cpu_ratio_to_implicit']:.1f}); over the common "
+        f"range (to {100 * c['common_end']:.2f} %) force L2 {100 * c['force_rel_l2']:.3f} %, "
+        f"angle {c['angle_max_diff_deg']:.3f} deg"
+    )
     result["selective"] = sel
     if not args.no_lumped:
         t_l = args.lumped_time or args.lumped_steps * stable.dt
@@ -173,6 +272,10 @@ def main():
             "wall_s": steps_qs * lum["ms_per_step"] / 1e3,
         }
         lum["wall_ratio_to_implicit"] = lum["wall_s"] / ref["wall_s"]
+        lum["quasi_static_projection"]["cpu_s"] = steps_qs * lum["cpu_s"] / max(lum["steps"], 1)
+        lum["quasi_static_projection"]["cpu_ratio_to_implicit"] = (
+            lum["quasi_static_projection"]["cpu_s"] / ref["cpu_s"]
+        )
         say(
             f"  lumped mass over the quasi-static loading time {T:.3g} s: {steps_qs} steps, "
             f"~{steps_qs * lum['ms_per_step'] / 3.6e6:.2f} h projected "

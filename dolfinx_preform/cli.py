@@ -161,7 +161,8 @@ def _cmd_jamming_angle(args) -> int:
 def _cmd_run(args) -> int:
     from .config import load_case
 
-    case = load_case(args.case, config=args.config, overrides=args.set or [])
+    overrides = [*(args.set or []), *([f"solver.method={args.solver}"] if args.solver else [])]
+    case = load_case(args.case, config=args.config, overrides=overrides)
     rank, comm = _rank0()
     if comm is None:
         from mpi4py import MPI
@@ -181,10 +182,15 @@ def _cmd_run(args) -> int:
 
     outcome, run_dir = run_case(case, args.out, comm, on_step=progress)
     _say(rank, f"status: {outcome.status}: {outcome.reason}")
+    iterations = (
+        "explicit time steps"
+        if case.solver.method == "explicit"
+        else f"steps, {outcome.newton_iterations} Newton iterations"
+    )
     _say(
         rank,
-        f"{outcome.steps} steps, {outcome.newton_iterations} Newton iterations, "
-        f"{outcome.wall_time:.2f} s in the load loop; results in {run_dir}",
+        f"{outcome.steps} {iterations}, {outcome.wall_time:.2f} s in the load loop; "
+        f"results in {run_dir}",
     )
     return 0 if outcome.status == "completed" else 1
 
@@ -274,7 +280,7 @@ def _parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser(
         "run",
-        help="run a case (implicit Newton load stepping)",
+        help="run a case (implicit Newton load stepping, or --solver explicit)",
         description="Run a case into --out DIR: history.csv (one row per converged step), "
         "summary.json (status completed | limit | failed, with the reason), case.toml, "
         "fields/ for ParaView and PNG plots. Exit code 0 completed, 1 stopped early "
@@ -283,6 +289,13 @@ def _parser() -> argparse.ArgumentParser:
     _add_case_arguments(run)
     run.add_argument("--out", required=True, help="the run directory (new or empty)")
     run.add_argument("--quiet", action="store_true", help="no per-step progress lines")
+    run.add_argument(
+        "--solver",
+        choices=["implicit", "explicit"],
+        help="implicit Newton load stepping, or the explicit central-difference reference "
+        "solver (also writes energy.csv; settings in [explicit]); same as --set "
+        "solver.method=...",
+    )
     run.set_defaults(func=_cmd_run)
 
     show = sub.add_parser("show-config", help="print the resolved case as TOML")

@@ -1,9 +1,10 @@
 """Case files: the schema of a run, its validation, ``--set`` overrides and TOML output.
 
 A case is a TOML document with one table per section (``[mesh]``, ``[tows]``, ``[medium]``,
-``[loading]``, ``[solver]``, ``[output]``) and a top-level ``case`` name. The schema is a set
-of frozen pydantic models that forbid unknown keys; the defaults are the thesis'
-bias-extension test (BRIEF §3-4). Units: inch, lbf, s, psi; angles in degrees.
+``[loading]``, ``[solver]``, ``[output]``, ``[model]``, ``[explicit]``) and a top-level
+``case`` name. The schema is a set of frozen pydantic models that forbid unknown keys; the
+defaults are the thesis' bias-extension test (BRIEF §3-4). Units: inch, lbf, s, psi;
+angles in degrees.
 
 Every validation failure becomes *one* :class:`~dolfinx_preform.exceptions.InputError`
 whose ``field`` is the dotted path of the bad value (``loading.max_elongation``,
@@ -43,6 +44,7 @@ from .materials.reference import ParameterError, TransitionMediumParameters, box
 __all__ = [
     "CASES",
     "BiasExtensionCase",
+    "ExplicitConfig",
     "LoadingConfig",
     "MediumConfig",
     "MeshConfig",
@@ -579,6 +581,11 @@ class SolverConfig(_Model):
         "as in the subroutine; 0: the stage lags one step)",
         ge=0,
     )
+    method: Literal["implicit", "explicit"] = Field(
+        "implicit",
+        description="implicit Newton load stepping, or the explicit central-difference "
+        "reference solver (its settings in [explicit])",
+    )
     growth: float = _real(1.5, "step growth factor after an easy step", gt=1)
     cutback: float = _real(0.5, "step factor after a failed step", gt=0, lt=1)
     easy_iterations: int = _integer(
@@ -645,6 +652,70 @@ class ModelConfig(_Model):
     k_normal: float = _real(0.0, "normal tie stiffness, lbf/in² (0: 1000 k_slide)", ge=0)
 
 
+class ExplicitConfig(_Model):
+    """The explicit central-difference solver (``solver.method = "explicit"``; see
+    ``dolfinx_preform.solver.explicit``): the clamps follow a smooth quintic ramp to
+    ``loading.max_elongation`` over ``loading_time`` (s), short enough to be affordable,
+    long enough to be quasi-static; the run fails when the kinetic energy exceeds
+    ``max_kinetic_ratio`` of the internal work after the first 10 % of the loading time.
+
+    ``mass``: ``selective`` adds mass to the tows' axial stretching only (their stable
+    step rises to ``target_step``; the trellising keeps its physical mass), ``scaled``
+    scales every element's density up to ``target_step`` (on this uniform mesh the same
+    as a longer loading time), ``lumped`` is the physical lumped mass (S-2 glass; tows'
+    step ~1e-6 s). Times in s, damping in 1/s.
+    """
+
+    _section: ClassVar[str] = "explicit"
+
+    loading_time: float = _real(
+        0.0,
+        "duration of the ramp to loading.max_elongation, s (0: the quasi-static estimate "
+        "1.5 s · √((2/3 in) / cell) · √(L W / 128 in²))",
+        ge=0,
+    )
+    mass: Literal["selective", "scaled", "lumped"] = Field(
+        "selective",
+        description="selective tow mass, conventional mass scaling, or the physical lumped mass",
+    )
+    target_step: float = _real(
+        0.0,
+        "time step sought by the selective or scaled mass, s (0: half the membrane's stable step)",
+        ge=0,
+    )
+    safety: float = _real(0.9, "factor on the critical time step", gt=0, le=1)
+    damping: float = _real(0.0, "mass-proportional damping α, 1/s", ge=0)
+    commit_every: int = _integer(10, "commit the medium's history every N time steps", ge=1)
+    check_every: int = _integer(
+        50,
+        "check validity and energies every N time steps (a multiple of commit_every)",
+        ge=1,
+    )
+    row_interval: float = _real(
+        0.005, "elongation between history rows, fraction of the specimen length", gt=0, le=1
+    )
+    max_kinetic_ratio: float = _real(
+        0.05, "quasi-static check: largest kinetic / internal energy allowed", gt=0, lt=1
+    )
+
+    @model_validator(mode="after")
+    def _multiple(self) -> ExplicitConfig:
+        if self.check_every % self.commit_every:
+            if "commit_every" in self.model_fields_set:
+                raise InputError(
+                    "commit_every",
+                    f"{self.commit_every} must divide check_every = {self.check_every}",
+                )
+            raise InputError(
+                "check_every",
+                f"{self.check_every} must be a multiple of commit_every = {self.commit_every}",
+            )
+        return self
+
+    def _unused(self) -> set[str]:
+        return {"target_step"} if self.mass == "lumped" else set()
+
+
 class BiasExtensionCase(_Model):
     """The bias-extension (uniaxial) test of the thesis (§3.2, §3.4; BRIEF §4)."""
 
@@ -656,10 +727,17 @@ class BiasExtensionCase(_Model):
     solver: SolverConfig = Field(default_factory=SolverConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
     model: ModelConfig = Field(default_factory=ModelConfig)
+    explicit: ExplicitConfig = Field(default_factory=ExplicitConfig)
 
     @model_validator(mode="after")
     def _thresholds(self) -> BiasExtensionCase:
         self.medium_parameters()  # angles against θ0 = mesh.fiber_angle
+        if self.solver.method == "explicit" and self.model.formulation != "thesis":
+            raise InputError(
+                "solver.method",
+                '"explicit" runs model.formulation = "thesis" only (the sliding tows have '
+                'no explicit mass yet): must be "implicit" with "sliding"',
+            )
         return self
 
     def medium_parameters(self) -> TransitionMediumParameters:

@@ -44,6 +44,7 @@ import numpy as np
 from mpi4py import MPI
 
 from ..exceptions import InputError
+from ..materials.transition_medium import MediumState
 from ..solver.explicit import (
     CentralDifference,
     Densities,
@@ -58,6 +59,7 @@ from ..solver.explicit import (
 from .bias_extension import HISTORY_COLUMNS, BiasExtension, RunOutcome
 
 __all__ = [
+    "AUTO_TARGET",
     "EXPLICIT_HISTORY_COLUMNS",
     "QUASI_STATIC_RATIO",
     "REFERENCE_LOADING_TIME",
@@ -86,6 +88,11 @@ REFERENCE_LOADING_TIME = 1.5
 #: once the first ``RATIO_START`` of the loading time is past.
 QUASI_STATIC_RATIO = 0.05
 RATIO_START = 0.1
+
+#: ``"auto"`` target step of the selective (or scaled) mass: this fraction of the
+#: membrane's stable step with the physical mass (the benchmarks' choice; the step study
+#: in ``benchmarks/explicit_convergence.py`` halves it).
+AUTO_TARGET = 0.5
 
 
 def quasi_static_loading_time(spec) -> float:
@@ -145,7 +152,7 @@ class _Snapshot:
     t: float
     steps: int
     u: np.ndarray
-    history: tuple[np.ndarray, np.ndarray, np.ndarray]
+    history: MediumState
     energies: Energies
 
 
@@ -165,10 +172,12 @@ class ExplicitBiasExtension:
         comm: the communicator.
         loading_time: T (s) of the smooth ramp to ``loading.max_elongation``; by default
             :func:`quasi_static_loading_time`.
-        mass_scaling: target time step (s) for mass scaling, or None (physical mass).
+        mass_scaling: target time step (s) for mass scaling, ``"auto"`` (``AUTO_TARGET``
+            of the membrane's stable step), or None (physical mass).
         selective_mass: target time step (s) for the selective mass on the tows' axial
-            relative motion (:class:`~..solver.explicit.SelectiveMass`), or None. Applied
-            after ``mass_scaling``; the membrane's own step still bounds the step.
+            relative motion (:class:`~..solver.explicit.SelectiveMass`), ``"auto"``, or
+            None. Applied after ``mass_scaling``; the membrane's own step still bounds
+            the step.
         damping: mass-proportional damping α (1/s).
         safety: factor on the critical time step, in (0, 1].
         commit_every: commit the medium's history every this many steps.
@@ -181,6 +190,9 @@ class ExplicitBiasExtension:
             (:meth:`current_step`; the nominal step is kept while it is the smaller).
         row_interval: elongation between history rows (fraction of L).
         densities: fibre and medium densities (:class:`~..solver.explicit.Densities`).
+        max_kinetic_ratio: enforce the quasi-static check: the run stops with status
+            ``failed`` at the first check, after ``RATIO_START`` of the loading time, where
+            K / W_int exceeds it (None: only reported).
     """
 
     def __init__(
@@ -198,8 +210,14 @@ class ExplicitBiasExtension:
         check_every: int = 50,
         row_interval: float = 0.005,
         densities: Densities | None = None,
+        max_kinetic_ratio: float | None = None,
     ):
         commit_every = _positive_int("commit_every", commit_every)
+        if max_kinetic_ratio is not None and not (
+            isinstance(max_kinetic_ratio, int | float) and 0.0 < max_kinetic_ratio < 1.0
+        ):
+            raise InputError("max_kinetic_ratio", f"{max_kinetic_ratio!r} must be in (0, 1)")
+        self.max_kinetic_ratio = max_kinetic_ratio
         check_every = _positive_int("check_every", check_every)
         if check_every % commit_every:
             raise InputError(
@@ -226,6 +244,10 @@ class ExplicitBiasExtension:
             self.system, physical, self.densities, safety
         )
         mass = physical
+        if mass_scaling == "auto":
+            mass_scaling = AUTO_TARGET * self.physical_step.membrane
+        if selective_mass == "auto":
+            selective_mass = AUTO_TARGET * self.physical_step.membrane
         targets = [t for t in (mass_scaling, selective_mass) if t is not None]
         if mass_scaling is not None:
             mass = mass_scale(self.system, mass, mass_scaling, self.densities, safety)
@@ -269,11 +291,7 @@ class ExplicitBiasExtension:
             t=self.integrator.t,
             steps=self.integrator.steps,
             u=self.integrator.x.array_r.copy(),
-            history=(
-                m.strain_n.x.array.copy(),
-                m.stress_n.x.array.copy(),
-                m.stage_n.x.array.copy(),
-            ),
+            history=m.snapshot(),
             energies=energies or self.integrator.energies(),
         )
 
@@ -283,11 +301,7 @@ class ExplicitBiasExtension:
         self.integrator.x.array[:] = snap.u
         self.integrator.x.copy(sys_.u.x.petsc_vec)
         sys_.u.x.scatter_forward()
-        m = sys_.medium
-        for f, a in zip((m.strain_n, m.stress_n, m.stage_n), snap.history, strict=True):
-            f.x.array[:] = a
-        # the stage moduli follow stage_n; TransitionMedium refreshes them only on commit
-        m._refresh_moduli()
+        sys_.medium.restore(snap.history)
 
     def _row(self, t: float, steps: int, energies: Energies, wall: float) -> dict:
         lam = self.ramp(t)[0]
@@ -320,9 +334,12 @@ class ExplicitBiasExtension:
         now = stable_time_step(self.system, self.mass, self.densities, self.safety, current=True)
         return min(self.dt, now.dt)
 
-    def run(self, on_step=None) -> ExplicitOutcome:
+    def run(self, on_step=None, on_energy=None) -> ExplicitOutcome:
         """Integrate to the end of the ramp; ``on_step(row, is_output_level)`` is called
-        after each history row. Returns the outcome (collective)."""
+        after each history row, ``on_energy(record)`` at every check and row with the
+        energies (``time`` s, ``elongation``, ``kinetic``, ``internal``,
+        ``external_work``, ``damping`` lbf·in, ``kinetic_ratio``). Returns the outcome
+        (collective)."""
         integ = self.integrator
         T = self.ramp.duration
         levels = self.levels()
@@ -362,6 +379,18 @@ class ExplicitBiasExtension:
             if integ.t >= RATIO_START * T:
                 max_ratio = max(max_ratio, e.kinetic_ratio)
                 max_balance = max(max_balance, e.balance_error)
+            if on_energy is not None:
+                on_energy(
+                    {
+                        "time": integ.t,
+                        "elongation": trace["elongation"][-1],
+                        "kinetic": e.kinetic,
+                        "internal": e.internal,
+                        "external_work": e.external,
+                        "damping": e.damping,
+                        "kinetic_ratio": e.kinetic_ratio,
+                    }
+                )
 
         while k_out < len(times):
             t_out = times[k_out]
@@ -388,6 +417,15 @@ class ExplicitBiasExtension:
                     )
                     break
                 snap = self._snapshot(e)
+                limit = self.max_kinetic_ratio
+                if limit is not None and integ.t >= RATIO_START * T and e.kinetic_ratio > limit:
+                    status = "failed"
+                    reason = (
+                        f"not quasi-static: kinetic energy {e.kinetic_ratio:.3g} of the "
+                        f"internal work at elongation {self.ramp(integ.t)[0]:.5g} "
+                        f"(t = {integ.t:.6g} s), above {limit:g}: lengthen the loading time"
+                    )
+                    break
                 if checking:
                     dt = self.current_step()
                     min_dt = min(min_dt, dt)

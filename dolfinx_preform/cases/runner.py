@@ -6,7 +6,9 @@
 ``DIR/case.toml``     the resolved case (re-run it with ``--config DIR/case.toml``);
 ``DIR/fields/``       VTX (or XDMF) per output step: displacement; fiber angle, stage,
                       shear strain (the sliding indicator), sliding, zone per cell;
-``DIR/*.png``         force and centre angle vs elongation, deformed shapes.
+``DIR/*.png``         force and centre angle vs elongation, deformed shapes;
+``DIR/energy.csv``    explicit runs (``solver.method = "explicit"``): the energies
+                      (see ``cases/explicit_run.py``).
 
 Units: inch, lbf, s, psi; angles in degrees; elongation as a fraction of L.
 """
@@ -130,9 +132,16 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
     from .bias_extension import HISTORY_COLUMNS, BiasExtension
 
     run_dir = prepare_run_directory(out, comm, restart=restart)
+    explicit = None
     try:
         t_setup = time.perf_counter()
-        run = BiasExtension(case, comm)
+        if case.solver.method == "explicit":
+            from .explicit_run import ExplicitRun
+
+            explicit = ExplicitRun(case, comm)  # same case set-up, central differences
+            run = explicit.case_run
+        else:
+            run = BiasExtension(case, comm)
         t_setup = time.perf_counter() - t_setup
     except BaseException:
         discard_if_empty(run_dir, run_dir.created, comm)
@@ -168,7 +177,10 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
                 on_step(row, milestone, newton)
 
         try:
-            outcome = run.run(on_step=step_done)
+            if explicit is not None:
+                outcome = explicit.run(run_dir, step_done)
+            else:
+                outcome = run.run(on_step=step_done)
         finally:
             if writer is not None:
                 writer.close()
@@ -196,6 +208,8 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
         "version": __version__,
         "parameters": case_to_dict(case),
     }
+    if explicit is not None:
+        summary["explicit"] = explicit.summary()
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
     if out_cfg.plots and comm.rank == 0 and outcome.history:
         _plots(run, outcome, frames, Path(run_dir))

@@ -29,6 +29,8 @@ converges quadratically within a stage. Units: psi, in.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import basix.ufl
 import numpy as np
 import ufl
@@ -39,10 +41,20 @@ from .reference import TransitionMediumParameters, stage_of
 
 import dolfinx.fem as fem  # isort: skip
 
-__all__ = ["QUADRATURE_DEGREE", "TransitionMedium"]
+__all__ = ["QUADRATURE_DEGREE", "MediumState", "TransitionMedium"]
 
 #: 2 × 2 Gauss points on the quadrilaterals (full integration).
 QUADRATURE_DEGREE = 2
+
+
+@dataclass(frozen=True, slots=True)
+class MediumState:
+    """The converged history of a :class:`TransitionMedium` on one rank (owned and ghost
+    quadrature points): Hencky strain and stress (psi) in Voigt form, stage."""
+
+    strain: np.ndarray
+    stress: np.ndarray
+    stage: np.ndarray
 
 
 class TransitionMedium:
@@ -146,6 +158,29 @@ class TransitionMedium:
         self.strain_n.interpolate(self._e_strain)
         e_yy = self.strain_n.x.array.reshape(-1, 3)[:, 1]
         self.stage_n.x.array[:] = stage_of(e_yy, self.params)
+        self._refresh_moduli()
+
+    def snapshot(self) -> MediumState:
+        """A copy of the converged history (strain, stress, stage) on this rank."""
+        return MediumState(
+            strain=self.strain_n.x.array.copy(),
+            stress=self.stress_n.x.array.copy(),
+            stage=self.stage_n.x.array.copy(),
+        )
+
+    def restore(self, state: MediumState):
+        """Back to a :meth:`snapshot`: the converged history and the stage moduli that
+        follow it (the increment's stage is reset to the converged one)."""
+        for f, a in zip(
+            (self.strain_n, self.stress_n, self.stage_n),
+            (state.strain, state.stress, state.stage),
+            strict=True,
+        ):
+            if a.shape != f.x.array.shape:
+                raise ValueError(
+                    f"medium state of {a.shape} values does not fit this medium's {f.x.array.shape}"
+                )
+            f.x.array[:] = a
         self._refresh_moduli()
 
     def reset_step_stage(self):

@@ -255,7 +255,10 @@ def test_messages_state_value_and_range():
     assert str(ei.value) == "mesh.cel: unknown key; allowed keys: cell, fiber_angle, length, width"
     with pytest.raises(InputError) as ei:
         BiasExtensionCase.model_validate({"foo": 1})
-    assert "allowed keys: case, loading, medium, mesh, model, output, solver, tows" in str(ei.value)
+    assert (
+        "allowed keys: case, explicit, loading, medium, mesh, model, output, solver, tows"
+        in str(ei.value)
+    )
     with pytest.raises(InputError) as ei:
         BiasExtensionCase.model_validate({"mesh": {"cell": 0.17}})
     assert "must divide it exactly" in assert_one_error(ei, "mesh.cell")

@@ -4,6 +4,7 @@ import dolfinx.fem as fem
 import numpy as np
 import pytest
 import scipy.linalg
+from mpi4py import MPI
 
 from dolfinx_preform.materials.reference import TransitionMediumParameters, drive
 from dolfinx_preform.materials.transition_medium import TransitionMedium
@@ -83,3 +84,38 @@ def test_trial_stress_is_not_committed(comm):
     law.commit()
     if law.stress_n.x.array.size:
         assert np.abs(law.stress_n.x.array).max() > 0
+
+
+def test_snapshot_and_restore_the_history(comm):
+    """restore() brings back the converged strain, stress and stage, and the stage moduli
+    that the trial stress uses (the explicit solver's step back to a checked state)."""
+    p = TransitionMediumParameters()
+    mesh = one_quad_mesh(comm)
+    law = TransitionMedium(mesh, p)
+    V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+    u = fem.Function(V)
+    law.make_commit(u)
+    saved = law.snapshot()
+    stress = fem.Function(law.Q3)
+    expr = law.expression(law.stress_voigt(u))
+    for A in _path(40)[:30]:  # into stage 3 (transverse log strain -0.79 at 30/40)
+        u.interpolate(lambda x, A=A: (A - np.eye(3)) @ x)
+        law.commit()
+    top = law.stage_n.x.array.max() if law.stage_n.x.array.size else 3.0  # one quad: rank 0
+    assert comm.allreduce(top, op=MPI.MIN) >= 2
+    later = law.snapshot()
+    law.restore(saved)
+    assert np.all(law.stage_n.x.array == 1.0)
+    assert np.all(law.stress_n.x.array == 0.0) and np.all(law.strain_n.x.array == 0.0)
+    stress.interpolate(expr)  # stage-1 moduli again: σ = C₁ : E(u)
+    strain = fem.Function(law.Q3)
+    strain.interpolate(law.expression(law.strain_voigt(u)))
+    eps = strain.x.array.reshape(-1, 3)
+    E, nu = p.E1, p.nu1
+    expected_xx = E / (1 - nu**2) * (eps[:, 0] + nu * eps[:, 1])
+    np.testing.assert_allclose(stress.x.array.reshape(-1, 3)[:, 0], expected_xx, rtol=1e-10)
+    law.restore(later)
+    np.testing.assert_array_equal(law.stage_n.x.array, later.stage)
+    np.testing.assert_array_equal(law.stress_n.x.array, later.stress)
+    with pytest.raises(ValueError, match="does not fit"):
+        law.restore(type(saved)(np.zeros(saved.strain.size + 3), saved.stress, saved.stage))
