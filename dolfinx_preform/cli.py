@@ -29,7 +29,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line and exit code 2."""
 
     def error(self, message):
-        raise InputError(self.prog, message)
+        raise InputError(self.prog, f"{message} (the allowed arguments: {self.prog} --help)")
 
 
 def _number(text: str) -> float:
@@ -179,7 +179,7 @@ def _cmd_run(args) -> int:
                 f"min corner J {row['min_jacobian']:.3g}",
             )
 
-    outcome, run_dir = run_case(case, args.out, comm, on_step=progress)
+    outcome, run_dir = run_case(case, args.out, comm, on_step=progress, restart=args.restart)
     _say(rank, f"status: {outcome.status}: {outcome.reason}")
     _say(
         rank,
@@ -283,6 +283,12 @@ def _parser() -> argparse.ArgumentParser:
     _add_case_arguments(run)
     run.add_argument("--out", required=True, help="the run directory (new or empty)")
     run.add_argument("--quiet", action="store_true", help="no per-step progress lines")
+    run.add_argument(
+        "--restart",
+        action="store_true",
+        help="go on from the newest checkpoint in --out (same case; see "
+        "output.checkpoint_every); history.csv is continued",
+    )
     run.set_defaults(func=_cmd_run)
 
     show = sub.add_parser("show-config", help="print the resolved case as TOML")

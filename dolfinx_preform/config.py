@@ -584,6 +584,11 @@ class SolverConfig(_Model):
     easy_iterations: int = _integer(
         5, "a step converged within this many iterations grows the next one", ge=1
     )
+    linear_solver: Literal["mumps", "iterative"] = Field(
+        "mumps",
+        description="linear solve in Newton: MUMPS LU or CG + block-Jacobi ICC (the presets of "
+        "dolfinx_preform.solver.newton.LINEAR_SOLVERS)",
+    )
     petsc_options: dict[str, PetscValue] = Field(
         default_factory=dict, description="extra PETSc options, merged over the defaults"
     )
@@ -623,6 +628,11 @@ class OutputConfig(_Model):
     )
     every: int = _integer(
         1, "write fields every N converged steps, plus at every output level", ge=1
+    )
+    checkpoint_every: int = _integer(
+        10,
+        "write a restart checkpoint every N converged steps (DIR/checkpoints; 0: never)",
+        ge=0,
     )
 
 
@@ -698,7 +708,9 @@ def read_toml(path: str | os.PathLike) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         detail = " ".join(str(e).split())
-        raise InputError(name, f"TOML syntax error: {detail}") from None
+        raise InputError(
+            name, f"TOML syntax error: {detail}: must be a TOML case file (https://toml.io)"
+        ) from None
 
 
 def parse_set(item: str) -> tuple[list[str], object]:
@@ -743,7 +755,9 @@ def _case_class(case: str) -> type[_Model]:
 def _check_case_name(case: str, found: object, where: str) -> None:
     if found != case:
         raise InputError(
-            "case", f"{_show(found)} in {where} does not match the case {case!r} being run"
+            "case",
+            f"{_show(found)} in {where} does not match the case {case!r} being run: must be "
+            f"{case!r} or left out",
         )
 
 
@@ -778,7 +792,8 @@ def _apply(cls: type[BaseModel], data: dict, keys: list[str], value: object) -> 
             return
         if not is_table:
             raise InputError(
-                _dotted(keys), f"{here} is a value, not a table: nothing to set under it"
+                _dotted(keys),
+                f"{here} is a value, not a table: nothing to set under it (must be {here}=VALUE)",
             )
         child = node.setdefault(key, {})
         if not isinstance(child, dict):

@@ -53,7 +53,7 @@ from ..materials.tow import TowSection
 from ..materials.transition_medium import TransitionMedium
 from ..mesh import load_preform
 from ..post.measures import corner_jacobians, crossing_sliding
-from ..solver.newton import NewtonSolver
+from ..solver.newton import LINEAR_SOLVERS, NewtonSolver
 from ..solver.stepping import StepControl
 from ..solver.system import CoupledSystem, Dirichlet
 
@@ -134,6 +134,7 @@ class BiasExtension:
             )
         self._make_bcs()
         options = {
+            **LINEAR_SOLVERS[case.solver.linear_solver],
             "snes_max_it": case.solver.max_iterations,
             "snes_rtol": case.solver.rtol,
             "snes_atol": case.solver.atol,
@@ -269,6 +270,12 @@ class BiasExtension:
         cj = corner_jacobians(mesh, self.system.u)[:n_local]
         min_cj = self.comm.allreduce(float(cj.min()) if cj.size else np.inf, op=MPI.MIN)
         min_qp = self.comm.allreduce(self.system.medium.min_area_ratio(), op=MPI.MIN)
+        # non-finite values (a NaN compares false with everything): a failed step
+        force = self.system.reaction(self._right_x)
+        if not all(math.isfinite(v) for v in (min_cj, min_qp, force)):
+            values = {"min_jacobian": min_cj, "min_qp_jacobian": min_qp, "force": force}
+            bad = ", ".join(n for n, v in values.items() if not math.isfinite(v))
+            return False, f"non-finite {bad} in the Newton solution", 1.0
         if min_cj <= 0.0:
             return False, f"a quad turned non-convex (corner area ratio {min_cj:.3g})", min_cj
         if min_qp < self.case.solver.min_qp_jacobian:
@@ -276,9 +283,14 @@ class BiasExtension:
         return True, "", min_cj
 
     # -- the load loop --------------------------------------------------------------------
-    def run(self, on_step=None) -> RunOutcome:
+    def run(self, on_step=None, *, resume=None, checkpoint=None) -> RunOutcome:
         """Run the load loop; ``on_step(row, fields_due)`` is called after each converged
-        step (write history rows and fields there). Returns the outcome."""
+        step (write history rows and fields there). Returns the outcome.
+
+        ``checkpoint(run, state, u_n, u_nm1)`` is called after ``on_step`` with the loop
+        state (:class:`~dolfinx_preform.checkpoint.LoopState`) and the last two converged
+        vectors; ``resume`` is a state from :func:`~dolfinx_preform.checkpoint.restore`
+        to go on from (its vectors and the medium's history already in place)."""
         case, sys_ = self.case, self.system
         ld = case.loading
         ctl = StepControl(
@@ -300,6 +312,16 @@ class BiasExtension:
         history: list[dict] = []
         last_reason = ""
         last_min_cj = 1.0
+        if resume is not None:  # go on from a checkpoint
+            resume.vectors[0].copy(u_n)
+            resume.vectors[1].copy(u_nm1)
+            load_nm1 = resume.load_nm1
+            ctl.load, ctl.step = resume.load, resume.increment
+            step, total_its = resume.step, resume.newton_iterations
+            attempts_total = resume.attempts
+            history = list(resume.history)
+            last_min_cj = resume.last_min_jacobian
+            t0 -= resume.wall_time
         status, reason = "completed", f"reached elongation {ld.max_elongation:g}"
         attempts = 0
         predictor = True
@@ -391,6 +413,21 @@ class BiasExtension:
             )  # fmt: skip
             if on_step is not None:
                 on_step(row, ctl.is_milestone(target), res)
+            if checkpoint is not None:
+                from ..checkpoint import LoopState
+
+                state = LoopState(
+                    step=step,
+                    load=ctl.load,
+                    increment=ctl.step,
+                    load_nm1=load_nm1,
+                    newton_iterations=total_its,
+                    attempts=attempts_total,
+                    wall_time=row["wall_time"],
+                    last_min_jacobian=last_min_cj,
+                    history=history,
+                )
+                checkpoint(self, state, u_n, u_nm1)
         # leave u at the last converged state
         sys_.store(u_n)
         return RunOutcome(

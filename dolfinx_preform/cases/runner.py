@@ -127,8 +127,14 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
     before anything is written; the directory is removed again if this call made it and
     nothing that looks like a result was written.
     """
+    from ..checkpoint import Checkpointer
     from .bias_extension import HISTORY_COLUMNS, BiasExtension
 
+    resume_from = None
+    if restart:  # a checkpoint of the same case, or one line and nothing written
+        from .restart import check_restart
+
+        resume_from = check_restart(out, case, comm)
     run_dir = prepare_run_directory(out, comm, restart=restart)
     try:
         t_setup = time.perf_counter()
@@ -137,16 +143,29 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
     except BaseException:
         discard_if_empty(run_dir, run_dir.created, comm)
         raise
+    resume = None
+    fields_dir = Path(run_dir) / "fields"
+    if resume_from is not None:
+        from .restart import resume_run
+
+        resume = resume_run(run, run_dir, resume_from, HISTORY_COLUMNS)
+        fields_dir = fields_dir / f"restart-step{resume.step:06d}"
     cells = _CellFields(run)
-    frames: list[dict] = []
+    frames: list[dict] = list(resume.frames) if resume is not None else []
     out_cfg = case.output
     writer = None
     if out_cfg.fields:
         from ..post.fields import FieldWriter
 
         writer = FieldWriter(
-            comm, Path(run_dir) / "fields", [run.system.u], cells.functions, out_cfg.field_format
+            comm, fields_dir, [run.system.u], cells.functions, out_cfg.field_format
         )
+    checkpointer = Checkpointer(run_dir, out_cfg.checkpoint_every, case_to_dict(case), comm)
+
+    def checkpoint(run_, state, u_n, u_nm1):
+        state.frames = frames
+        checkpointer(run_, state, u_n, u_nm1)
+
     history_path = Path(run_dir) / HISTORY_FILE
     with HistoryWriter(history_path, HISTORY_COLUMNS, comm) as history:
         if comm.rank == 0:
@@ -168,7 +187,7 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
                 on_step(row, milestone, newton)
 
         try:
-            outcome = run.run(on_step=step_done)
+            outcome = run.run(on_step=step_done, resume=resume, checkpoint=checkpoint)
         finally:
             if writer is not None:
                 writer.close()
@@ -192,6 +211,7 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
             "trusses": run.preform.counts()["trusses"],
         },
         "mpi_ranks": comm.size,
+        "restarted_from_step": resume.step if resume is not None else None,
         "units": UNITS,
         "version": __version__,
         "parameters": case_to_dict(case),

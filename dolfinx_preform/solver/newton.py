@@ -22,7 +22,7 @@ from .. import compat  # noqa: F401
 
 from petsc4py import PETSc  # isort: skip
 
-__all__ = ["DEFAULT_OPTIONS", "NewtonResult", "NewtonSolver"]
+__all__ = ["DEFAULT_OPTIONS", "LINEAR_SOLVERS", "NewtonResult", "NewtonSolver"]
 
 DEFAULT_OPTIONS: dict[str, object] = {
     "snes_type": "newtonls",
@@ -42,6 +42,36 @@ DEFAULT_OPTIONS: dict[str, object] = {
     "redistribute_pc_type": "lu",
     "redistribute_pc_factor_mat_solver_type": "mumps",
     "redistribute_mat_mumps_icntl_7": 7,
+    # workspace 100 % above MUMPS' estimate (its default: 20 %): on the h/2 bias mesh
+    # with sliding tows (112320 unknowns) the factorisation failed with FACTOR_OUTMEMORY
+    # (MUMPS INFOG(1) = -9, delayed pivots) at 10 % elongation, every step cut back
+    # (benchmarks/scaling.py)
+    "redistribute_mat_mumps_icntl_14": 100,
+}
+
+#: Linear solver presets (``solver.linear_solver``), merged over ``DEFAULT_OPTIONS``.
+#: ``mumps``: the default direct solve above. ``iterative``: conjugate gradients (the
+#: tangent is symmetric) preconditioned by block Jacobi with one ICC(1) block per rank,
+#: on the whole system, relative tolerance
+#: 1e-10 so that Newton keeps its convergence; a linear solve that does not converge in
+#: 5000 iterations fails the Newton solve (the step is cut back). This PETSc build has
+#: GAMG but not hypre; GMRES/CG + GAMG did not reach 1e-10 in 3000 iterations on the
+#: thesis mesh (the tows are 1e5 times stiffer than the membrane), ASM + LU gave NaN at
+#: two ranks; ``iterative`` did. Compared with MUMPS in benchmarks/scaling.py.
+LINEAR_SOLVERS: dict[str, dict[str, object]] = {
+    "mumps": {},
+    "iterative": {
+        "ksp_type": "cg",
+        "ksp_rtol": 1e-10,
+        "ksp_atol": 1e-14,
+        "ksp_max_it": 5000,
+        "pc_type": "bjacobi",
+        "sub_pc_type": "icc",
+        "sub_pc_factor_levels": 1,
+        # None: drop the default's options (no PCREDISTRIBUTE: the Dirichlet rows are
+        # identity rows with zero columns, harmless to CG)
+        **{k: None for k in DEFAULT_OPTIONS if k.startswith("redistribute_")},
+    },
 }
 
 _counter = itertools.count()
@@ -67,7 +97,8 @@ class NewtonSolver:
 
     Args:
         system: provides ``residual(snes, x, F)``, ``jacobian(snes, x, J, P)``, ``F``, ``J``.
-        options: PETSc options merged over ``DEFAULT_OPTIONS`` (keys without prefix).
+        options: PETSc options merged over ``DEFAULT_OPTIONS`` (keys without prefix); a
+            value ``None`` removes a default option.
         prefix: options prefix; a unique ``preform_<n>_`` by default.
     """
 
@@ -75,7 +106,8 @@ class NewtonSolver:
         self.system = system
         comm = system.Vs.mesh.comm
         self.prefix = prefix or f"preform_{next(_counter)}_"
-        self.options = {**DEFAULT_OPTIONS, **(options or {})}
+        merged = {**DEFAULT_OPTIONS, **(options or {})}
+        self.options = {k: v for k, v in merged.items() if v is not None}
         opts = PETSc.Options()
         for k, v in self.options.items():
             key = f"{self.prefix}{k}"

@@ -1,0 +1,74 @@
+"""``preform run CASE --out DIR --restart``: go on from the newest checkpoint of DIR.
+
+Before anything is written, :func:`check_restart` finds the checkpoint and compares its
+case with the one being run (a missing checkpoint or a different case is one
+:class:`~dolfinx_preform.exceptions.InputError`: exit code 2, nothing touched). Once the
+case is built, :func:`resume_run` puts the checkpointed state back
+(:func:`dolfinx_preform.checkpoint.restore`), rewrites ``history.csv`` atomically with the
+checkpoint's rows (a killed run may have written rows past its last checkpoint: they are
+computed again, identically) and removes the stopped run's ``summary.json`` (the restarted
+run writes its own at the end). Fields of the restarted run go to
+``DIR/fields/restart-stepNNNNNN/`` so that the first run's files are kept. Units: those
+of the run (inch, lbf, s, psi; elongation as a fraction of L).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+from ..checkpoint import LoopState, check_same_case, find_checkpoint, read_meta, restore
+from ..config import case_to_dict
+from ..results import HISTORY_FILE, SUMMARY_FILE, _cell, _csv_line, _fsync_dir, _on_rank0
+
+__all__ = ["check_restart", "resume_run"]
+
+
+def check_restart(out, case, comm) -> tuple[Path, dict]:
+    """(checkpoint directory, its meta data) for restarting ``case`` in ``out``. Collective."""
+    checkpoint = find_checkpoint(out, comm)
+    meta = read_meta(checkpoint, comm)
+    check_same_case(meta, case_to_dict(case))
+    return checkpoint, meta
+
+
+def _rewrite_history(path: Path, columns, rows) -> None:
+    lines = [_csv_line(list(columns))]
+    for r in rows:
+        vals = {c: (math.nan if r.get(c) is None else r[c]) for c in columns}
+        lines.append(_csv_line([_cell(c, vals[c]) for c in columns]))
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o644)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(b"".join(lines))
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
+def resume_run(run, run_dir, resume_from: tuple[Path, dict], columns) -> LoopState:
+    """Restore the checkpoint into ``run``; reset history.csv to its rows. Collective."""
+    checkpoint, meta = resume_from
+    sys_ = run.system
+    u_n, u_nm1 = sys_.create_vector(), sys_.create_vector()
+    state = restore(run, checkpoint, meta, u_n, u_nm1)
+    for r in state.history:  # json null (a non-finite value) back to nan
+        for k, v in r.items():
+            if v is None:
+                r[k] = math.nan
+    rd = Path(run_dir)
+
+    def work() -> None:
+        _rewrite_history(rd / HISTORY_FILE, columns, state.history)
+        (rd / SUMMARY_FILE).unlink(missing_ok=True)
+        _fsync_dir(rd)
+
+    _on_rank0(run.comm, work)
+    return state
