@@ -86,3 +86,11 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
     assert summary["units"]["force"] == "lbf"
     for name in ("case.toml", "curves.png", "drape.png", "shear_map.png"):
         assert (Path(out) / name).is_file(), name
+
+
+def test_restart_is_refused_for_the_drape(shared_tmp):
+    """Checkpoints exist for the bias case only: --restart on a drape is a bad input."""
+    out = shared_tmp / "drape-restart"
+    rc = main(["run", "drape", "--out", str(out), "--restart", "--quiet"])
+    assert rc == 2
+    assert not (out / "history.csv").exists()
