@@ -13,12 +13,14 @@ Units: lbf, degrees, s; stiffnesses in lbf/in².
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
 from fractions import Fraction
 from pathlib import Path
 
-import dolfinx_solver  # noqa: F401
+with contextlib.suppress(ImportError):  # the PyPI wheel: MPI ahead of the compiled bindings
+    import dolfinx_solver  # noqa: F401  (Debian's DOLFINx has no such module)
 import numpy as np
 from mpi4py import MPI
 

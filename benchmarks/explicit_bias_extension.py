@@ -28,13 +28,15 @@ lbf·in.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import time
 from fractions import Fraction
 from pathlib import Path
 
-import dolfinx_solver  # noqa: F401
+with contextlib.suppress(ImportError):  # the PyPI wheel: MPI ahead of the compiled bindings
+    import dolfinx_solver  # noqa: F401  (Debian's DOLFINx has no such module)
 from mpi4py import MPI
 
 from dolfinx_preform.cases.bias_extension import BiasExtension

@@ -15,10 +15,12 @@
 # tests do, with ``PREFORM_DEMO_CELL=2/3`` for a coarse mesh.
 
 # %%
+import contextlib
 import os
 import tempfile
 
-import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+with contextlib.suppress(ImportError):  # the PyPI wheel: MPI ahead of the compiled bindings
+    import dolfinx_solver  # noqa: F401  (Debian's DOLFINx has no such module)
 from mpi4py import MPI
 
 from dolfinx_preform.cases.runner import run_case

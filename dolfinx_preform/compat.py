@@ -1,9 +1,11 @@
 """DOLFINx-version differences, and nothing else.
 
 Every call whose signature differs between the DOLFINx releases the product supports
-lives here (BRIEF §5): 0.11 from PyPI (``dolfinx-solver-real``) now, Debian trixie's 0.9
-with the Docker issue. Importing this module imports DOLFINx (``dolfinx_solver`` first,
-where it is installed, so that MPI is initialised ahead of the compiled bindings).
+lives here (BRIEF §5): 0.11 from PyPI (``dolfinx-solver-real``) and Debian trixie's 0.9
+(``python3-dolfinx``, Python 3.13, petsc4py 3.22; the Docker image and the CI stage
+``scripts/ci_debian.sh`` run the tests on it). Importing this module imports DOLFINx
+(``dolfinx_solver`` first, where it is installed, so that MPI is initialised ahead of the
+compiled bindings).
 """
 
 from __future__ import annotations
@@ -23,8 +25,10 @@ __all__ = [
     "DOLFINX_VERSION",
     "coordinate_element",
     "create_mesh",
+    "create_vector",
     "geometry_dofmap",
     "gmsh_cell_permutation",
+    "interpolation_points",
 ]
 
 DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
@@ -70,3 +74,11 @@ def create_vector(V, form=None):
     if DOLFINX_VERSION >= (0, 10):
         return fp.create_vector(V)
     return fp.create_vector(form)
+
+
+def interpolation_points(V) -> np.ndarray:
+    """Reference interpolation points of space V's element (a method in 0.9, a property
+    from 0.10 on), for ``fem.Expression``."""
+    if DOLFINX_VERSION >= (0, 10):
+        return V.element.interpolation_points
+    return V.element.interpolation_points()

@@ -6,11 +6,13 @@ Ranks other than 0 write their pytest output to ``pytest-rank<N>.log`` in the sy
 temporary directory, printed by rank 0's process if that rank failed.
 """
 
+import contextlib
 import os
 import sys
 import tempfile
 
-import dolfinx_solver  # noqa: F401  (MPI ahead of the compiled bindings)
+with contextlib.suppress(ImportError):  # the PyPI wheel: MPI ahead of the compiled bindings
+    import dolfinx_solver  # noqa: F401  (Debian's DOLFINx has no such module)
 import pytest
 from mpi4py import MPI
 

@@ -1,12 +1,14 @@
 """Shared fixtures. Tests run serially and under ``mpiexec -n 2`` (scripts/pytest_mpi.py)."""
 
+import contextlib
 import gc
 import math
 import shutil
 import tempfile
 from pathlib import Path
 
-import dolfinx_solver  # noqa: F401  (MPI ahead of the compiled bindings)
+with contextlib.suppress(ImportError):  # the PyPI wheel: MPI ahead of the compiled bindings
+    import dolfinx_solver  # noqa: F401  (Debian's DOLFINx has no such module)
 import numpy as np
 import pytest
 from hypothesis import settings

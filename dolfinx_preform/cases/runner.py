@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from .. import __version__, tags
+from .. import __version__, compat, tags
 from ..config import case_to_dict, case_to_toml
 from ..results import (
     HISTORY_FILE,
@@ -62,7 +62,7 @@ class _CellFields:
         self.zone = fem.Function(D0, name="zone")
         self.angle = run.angle
         medium = run.system.medium
-        pts = D0.element.interpolation_points
+        pts = compat.interpolation_points(D0)
         pts = pts() if callable(pts) else pts
         self._shear_expr = fem.Expression(medium.strain_voigt(run.system.u)[2], pts)
         self._sliding = crossing_sliding

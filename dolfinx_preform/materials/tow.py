@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import ufl
 
-from .. import compat  # noqa: F401
+from .. import compat
 from ..checks import positive
 from ..exceptions import InputError
 from ..kinematics import truss_strain, truss_tangent
@@ -95,7 +95,7 @@ class TowLaw:
         eps_prev = truss_strain(mesh, self.u_prev)
         t0, t_prev = truss_tangent(mesh, self.u_prev)
         lin = ufl.dot(t_prev, ufl.grad(u - self.u_prev) * t0) / ufl.dot(t0, t0)
-        pts = D0.element.interpolation_points
+        pts = compat.interpolation_points(D0)
         pts = pts() if callable(pts) else pts
         self._N_star_expr = fem.Expression(EA * (eps_prev + lin), pts)
         self._N_expr = fem.Expression(N, pts)

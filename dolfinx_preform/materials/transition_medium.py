@@ -33,7 +33,7 @@ import basix.ufl
 import numpy as np
 import ufl
 
-from .. import compat  # noqa: F401
+from .. import compat
 from ..kinematics import hencky_strain, membrane_frame, right_cauchy_green
 from .reference import TransitionMediumParameters, stage_of
 
@@ -78,7 +78,7 @@ class TransitionMedium:
             metadata={"quadrature_degree": QUADRATURE_DEGREE, "quadrature_rule": "default"},
         )
         self.frame = membrane_frame(mesh)
-        self._points = self.Q.element.interpolation_points
+        self._points = compat.interpolation_points(self.Q)
         if callable(self._points):  # property vs method across versions
             self._points = self._points()
 

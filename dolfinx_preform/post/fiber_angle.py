@@ -22,7 +22,7 @@ import numpy as np
 import ufl
 
 from .. import (
-    compat,  # noqa: F401
+    compat,
     tags,
 )
 
@@ -64,7 +64,7 @@ def fiber_angle_field(preform, u=None, out: fem.Function | None = None) -> fem.F
     if out is None:
         out = fem.Function(fem.functionspace(mesh, ("DG", 0)), name="fiber_angle")
     expr = fem.Expression(
-        fiber_angle_expression(mesh, u), out.function_space.element.interpolation_points
+        fiber_angle_expression(mesh, u), compat.interpolation_points(out.function_space)
     )
     out.interpolate(expr)
     plain = preform.membrane_cells.find(tags.PLAIN_SHELL)

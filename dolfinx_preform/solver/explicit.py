@@ -645,7 +645,7 @@ class SelectiveMass:
         dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 1})
         a = c * ufl.dot(ufl.grad(du) * t0, t) * ufl.dot(ufl.grad(v) * t0, t) / ufl.dot(t0, t0)
         self._form = fem.form(a * dx)
-        pts = D0.element.interpolation_points
+        pts = compat.interpolation_points(D0)
         pts = pts() if callable(pts) else pts
         # cos δθ between the current tangent (of system.u_t) and the mass's direction
         tc = t0 + ufl.grad(system.u_t) * t0

@@ -254,7 +254,7 @@ class SlidingSystem:
         """|d·t| per owned tow cell (in): how far the membrane slid along each segment."""
         if not hasattr(self, "_slide_fn"):
             D0 = fem.functionspace(self.preform.tows, ("DG", 0))
-            pts = D0.element.interpolation_points
+            pts = compat.interpolation_points(D0)
             pts = pts() if callable(pts) else pts
             self._slide_fn = fem.Function(D0)
             self._slide_expr = fem.Expression(abs(self.slide), pts)

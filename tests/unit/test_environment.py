@@ -1,4 +1,5 @@
-"""The set-up gives what the product needs: DOLFINx 0.11, MPI, offscreen rendering."""
+"""The set-up gives what the product needs: DOLFINx 0.11 (or Debian's 0.9), MPI, offscreen
+rendering."""
 
 import os
 import subprocess
@@ -17,7 +18,18 @@ def test_dolfinx_version():
     assert dolfinx.has_petsc
 
 
+def _vtk_has_egl() -> bool:
+    import vtkmodules.vtkRenderingOpenGL2 as gl
+
+    return hasattr(gl, "vtkEGLRenderWindow")
+
+
 @serial_only()
+@pytest.mark.skipif(
+    compat.DOLFINX_VERSION < (0, 10) and not _vtk_has_egl(),
+    reason="Debian's VTK (python3-vtk9) is built for X11 only, without an EGL render "
+    "window; the package plots with matplotlib and does not need it",
+)
 def test_offscreen_render_through_egl(tmp_path):
     """pyvista renders without a display (the EGL libraries scripts/setup.sh installs)."""
     script = (

@@ -145,17 +145,27 @@ def test_stable_time_step_by_hand(comm):
         stable_time_step(system, mass, safety=1.5)
 
 
+def _dense(A):
+    """A PETSc matrix as a numpy array that owns its data (the array getDenseArray gives
+    is a view into the dense Mat and dangles once that is freed: garbage on petsc4py
+    3.22)."""
+    D = A.copy().convert("dense")
+    out = D.getDenseArray().copy()
+    D.destroy()
+    return out
+
+
 def _largest_frequency(system, mass, x=None):
     """ω_max of K φ = ω² M φ, K the tangent at x (the in-plane dofs; COMM_SELF only)."""
     if x is None:
         x = system.u.x.petsc_vec.duplicate()
         x.set(0.0)
     system.jacobian(None, x, system.J, system.J)
-    K = system.J.copy().convert("dense").getDenseArray()
+    K = _dense(system.J)
     keep = np.arange(K.shape[0]) % 3 != 2  # no stiffness out of plane
     K = K[np.ix_(keep, keep)]
     if isinstance(mass, SelectiveMass):
-        M = mass.matrix.copy().convert("dense").getDenseArray()[np.ix_(keep, keep)]
+        M = _dense(mass.matrix)[np.ix_(keep, keep)]
     else:
         M = np.diag(mass.owned[keep])
     return math.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True).max())
