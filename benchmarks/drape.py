@@ -20,11 +20,13 @@ Units: in, lbf, lbf·in, s, degrees.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 from fractions import Fraction
 from pathlib import Path
 
-import dolfinx_solver  # noqa: F401
+with contextlib.suppress(ImportError):  # the PyPI wheel's MPI preload; absent on Debian
+    import dolfinx_solver  # noqa: F401
 import numpy as np
 from mpi4py import MPI
 

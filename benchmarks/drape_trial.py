@@ -29,7 +29,8 @@ import time
 from fractions import Fraction
 from pathlib import Path
 
-import dolfinx_solver  # noqa: F401
+with contextlib.suppress(ImportError):  # the PyPI wheel's MPI preload; absent on Debian
+    import dolfinx_solver  # noqa: F401
 import numpy as np
 from mpi4py import MPI
 

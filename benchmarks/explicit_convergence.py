@@ -27,12 +27,14 @@ contended 2-core machine. Units: s, lbf, deg.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
 from fractions import Fraction
 from pathlib import Path
 
-import dolfinx_solver  # noqa: F401
+with contextlib.suppress(ImportError):  # the PyPI wheel's MPI preload; absent on Debian
+    import dolfinx_solver  # noqa: F401
 from mpi4py import MPI
 
 from dolfinx_preform.cases.bias_extension import BiasExtension

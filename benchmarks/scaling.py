@@ -30,6 +30,7 @@ for every (formulation, solver, ranks) series with two or more sizes, and stores
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -65,7 +66,8 @@ def _peak_rss_mib() -> float:
 
 
 def run_one(args) -> dict:
-    import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+    with contextlib.suppress(ImportError):  # the PyPI wheel's MPI preload; not on Debian
+        import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
     from mpi4py import MPI
 
     from dolfinx_preform.cases.bias_extension import BiasExtension

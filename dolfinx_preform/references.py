@@ -37,6 +37,7 @@ lbf·in.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import io
 import json
@@ -286,7 +287,8 @@ def generate(ref: ReferenceCase, directory: Path, argv: list[str], comm=None) ->
 
 
 def main(argv: list[str] | None = None) -> int:
-    import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+    with contextlib.suppress(ImportError):  # the PyPI wheel's MPI preload; not on Debian
+        import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
 
     argv = sys.argv[1:] if argv is None else argv
     p = argparse.ArgumentParser(prog=COMMAND, description=__doc__.split("\n\n")[0])

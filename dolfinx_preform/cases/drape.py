@@ -339,8 +339,7 @@ class Drape:
         tow = self.system.tow
         if not hasattr(self, "_eps_fn"):
             self._eps_fn = fem.Function(tow.N_star.function_space)
-            pts = self._eps_fn.function_space.element.interpolation_points
-            pts = pts() if callable(pts) else pts
+            pts = compat.interpolation_points(self._eps_fn.function_space)
             self._eps_expr = fem.Expression(tow.eps, pts)
         self._eps_fn.interpolate(self._eps_expr)
         n = self.preform.tows.topology.index_map(1).size_local
