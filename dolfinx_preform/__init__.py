@@ -7,6 +7,9 @@ jamming and sliding. Units throughout: inch, lbf, s, psi; angles in degrees at i
 Importing the package is cheap: DOLFINx is imported only by the modules that need it
 (``mesh``, ``coupling``, ``post.fiber_angle``), so geometry and the command line's
 argument checks work without touching MPI.
+
+The Python API (:mod:`dolfinx_preform.api`) is re-exported here: ``build_case``,
+``case_from_file``, ``run``, ``Run``, ``Study``, ``calibrate``, ``read_curve``.
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -16,4 +19,25 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__"]
+from .api import (
+    Run,
+    Study,
+    build_case,
+    calibrate,
+    case_from_file,
+    read_curve,
+    run,
+    setting,
+)
+
+__all__ = [
+    "Run",
+    "Study",
+    "__version__",
+    "build_case",
+    "calibrate",
+    "case_from_file",
+    "read_curve",
+    "run",
+    "setting",
+]

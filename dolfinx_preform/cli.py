@@ -1,9 +1,13 @@
 """The ``preform`` command.
 
 ``main(argv) -> int`` is the whole command line, testable in-process; ``entry`` is the
-console script. Exit codes: 0 done, 2 bad input (one line on stderr naming the field and
-the allowed range, no traceback, nothing written). Under MPI only rank 0 prints and
-writes files. Units: inch, lbf, s, psi; angles in degrees.
+console script. Exit codes: 0 done, 1 a run that stopped early (results so far kept),
+2 bad input (one line on stderr naming the field and the allowed range, no traceback,
+nothing written). A case starts from its shipped case file (``demos/<case>.toml``,
+see ``cases.registry``), then ``--config FILE``, then each ``--set KEY=VALUE``. A
+progress bar (step, load level, Newton iterations) is drawn on a terminal unless
+``--quiet``. Under MPI only rank 0 prints and writes files. Units: inch, lbf, s, psi;
+angles in degrees.
 """
 
 from __future__ import annotations
@@ -159,27 +163,19 @@ def _cmd_jamming_angle(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .config import load_case
+    from .cases.registry import resolve_case, run_function
+    from .progress import Progress, progress_wanted
 
-    case = load_case(args.case, config=args.config, overrides=args.set or [])
+    case = resolve_case(args.case, config=args.config, overrides=args.set or [])
     rank, comm = _rank0()
     if comm is None:
         from mpi4py import MPI
 
         comm = MPI.COMM_WORLD
-    from .cases.runner import run_case
-
-    def progress(row, milestone, newton):
-        if not args.quiet:
-            _say(
-                rank,
-                f"step {row['step']:3d}  elongation {100 * row['elongation']:6.2f} %  "
-                f"force {row['force']:9.4g} lbf  centre half angle "
-                f"{row['center_half_angle']:6.2f} deg  Newton {row['newton_iterations']:2d}  "
-                f"min corner J {row['min_jacobian']:.3g}",
-            )
-
-    outcome, run_dir = run_case(case, args.out, comm, on_step=progress)
+    # a progress bar (step, load level, Newton iterations) on a terminal, rank 0 only
+    with Progress(progress_wanted(args.quiet, comm)) as bar:
+        progress = bar.run_task(args.case, case.loading.max_elongation)
+        outcome, run_dir = run_function(case)(case, args.out, comm, on_step=progress)
     _say(rank, f"status: {outcome.status}: {outcome.reason}")
     _say(
         rank,
@@ -190,9 +186,10 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_show_config(args) -> int:
-    from .config import case_to_toml, load_case
+    from .cases.registry import resolve_case
+    from .config import case_to_toml
 
-    case = load_case(args.case, config=args.config, overrides=args.set or [])
+    case = resolve_case(args.case, config=args.config, overrides=args.set or [])
     rank, _ = _rank0()
     _say(rank, case_to_toml(case).rstrip())
     return 0
@@ -202,7 +199,9 @@ def _add_case_arguments(p) -> None:
     from .config import CASES
 
     p.add_argument("case", choices=sorted(CASES), help="the case")
-    p.add_argument("--config", help="a TOML case file merged over the case's defaults")
+    p.add_argument(
+        "--config", help="a TOML case file merged over the case's shipped defaults (demos/)"
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -282,12 +281,16 @@ def _parser() -> argparse.ArgumentParser:
     )
     _add_case_arguments(run)
     run.add_argument("--out", required=True, help="the run directory (new or empty)")
-    run.add_argument("--quiet", action="store_true", help="no per-step progress lines")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
     show = sub.add_parser("show-config", help="print the resolved case as TOML")
     _add_case_arguments(show)
     show.set_defaults(func=_cmd_show_config)
+
+    from .cli_product import add_commands
+
+    add_commands(sub, _add_case_arguments)  # plot, study, calibrate
     return p
 
 

@@ -788,21 +788,23 @@ def _apply(cls: type[BaseModel], data: dict, keys: list[str], value: object) -> 
 
 def load_case(
     case: str,
-    config: str | os.PathLike | None = None,
+    config: str | os.PathLike | Sequence[str | os.PathLike] | None = None,
     overrides: Sequence[str] = (),
 ) -> BiasExtensionCase:
     """The validated case: defaults of ``CASES[case]``, then the file, then each ``--set``.
 
-    ``config`` is a TOML file; its top-level ``case`` key, if any, must equal ``case``.
-    ``overrides`` are ``KEY=VALUE`` strings (:func:`parse_set`) applied in order. Raises
-    one InputError for any bad input, naming the dotted field.
+    ``config`` is a TOML file, or a sequence of them merged in order (later keys win); the
+    top-level ``case`` key of each, if any, must equal ``case``. ``overrides`` are
+    ``KEY=VALUE`` strings (:func:`parse_set`) applied in order. Raises one InputError for
+    any bad input, naming the dotted field.
     """
     cls = _case_class(case)
     data: dict[str, Any] = {}
-    if config is not None:
-        content = read_toml(config)
+    files = [config] if isinstance(config, str | os.PathLike) else list(config or [])
+    for path in files:
+        content = read_toml(path)
         if "case" in content:
-            _check_case_name(case, content["case"], os.fspath(config))
+            _check_case_name(case, content["case"], os.fspath(path))
         _merge(data, content)
     for item in overrides:
         keys, value = parse_set(item)

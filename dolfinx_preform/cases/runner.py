@@ -4,6 +4,7 @@
 ``DIR/summary.json``  status (completed | limit | failed) with its reason, final load,
                       step and iteration counts, wall time, timing split, units, the case;
 ``DIR/case.toml``     the resolved case (re-run it with ``--config DIR/case.toml``);
+``DIR/final_state.npz`` the last converged state as numpy arrays (``post.final_state``);
 ``DIR/fields/``       VTX (or XDMF) per output step: displacement; fiber angle, stage,
                       shear strain (the sliding indicator), sliding, zone per cell;
 ``DIR/*.png``         force and centre angle vs elongation, deformed shapes.
@@ -172,6 +173,10 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
         finally:
             if writer is not None:
                 writer.close()
+    if outcome.history:  # the last converged state as numpy arrays
+        from ..post.final_state import FINAL_STATE_FILE, write_final_state
+
+        write_final_state(run, Path(run_dir) / FINAL_STATE_FILE, outcome.final_elongation)
     summary = {
         "case": case.case,
         "status": outcome.status,
