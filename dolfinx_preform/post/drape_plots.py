@@ -1,5 +1,5 @@
-"""Pictures of a drape run: 3D renders (pyvista, offscreen), the shear-angle map, the punch
-force and draw-in curves. Units: in, lbf, degrees."""
+"""Pictures of a drape run: 3D renders (matplotlib), the shear-angle map, the punch force and
+draw-in curves. Units: in, lbf, degrees."""
 
 from __future__ import annotations
 
@@ -12,55 +12,51 @@ import numpy as np
 __all__ = ["plot_drape_curves", "plot_shear_map", "render_drape"]
 
 
-def _pyvista():
-    os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
-    import pyvista as pv
-
-    pv.OFF_SCREEN = True
-    return pv
-
-
 def render_drape(frames: Sequence[Mapping], path: Path, title: str = "") -> Path:
     """Oblique and top views of each frame (``x`` (nc, 4, 3) cyclic corners, ``values``
-    shear angle per cell, ``penetration``), one row per frame, colour = shear angle."""
-    pv = _pyvista()
+    shear angle per cell, NaN on shells without a crossing, drawn grey; ``penetration``),
+    one row per frame, colour = shear angle.
+
+    Drawn with matplotlib's 3D polygons, so it needs no OpenGL (Debian's VTK has no
+    offscreen EGL)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import cm, colors
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
     n = len(frames)
-    plotter = pv.Plotter(shape=(n, 2), off_screen=True, window_size=(1200, 520 * n))
-    vmax = max(float(np.nanmax(np.abs(f["values"]))) for f in frames) or 1.0
+    vmax = max(float(np.nanmax(np.abs(f["values"]), initial=0.0)) for f in frames) or 1.0
+    norm = colors.Normalize(0.0, vmax)
+    cmap = matplotlib.colormaps["viridis"]
+    fig = plt.figure(figsize=(12, 4.6 * n))
     for i, f in enumerate(frames):
         x = np.asarray(f["x"], float)
-        nc = len(x)
-        pts = x.reshape(-1, 3)
-        faces = np.hstack([np.full((nc, 1), 4), np.arange(4 * nc).reshape(nc, 4)]).ravel()
-        grid = pv.PolyData(pts, faces)
-        grid.cell_data["shear angle (deg)"] = np.abs(f["values"])  # NaN: no crossing
-        for j, view in enumerate(("oblique", "top")):
-            plotter.subplot(i, j)
-            plotter.add_mesh(
-                grid.copy(),
-                scalars="shear angle (deg)",
-                clim=(0.0, vmax),
-                cmap="viridis",
-                show_edges=False,
-                nan_color="lightgrey",
-                scalar_bar_args={"title": "shear angle (deg)"} if j == 1 else None,
-                show_scalar_bar=j == 1,
-            )
-            plotter.add_text(f"{view}, penetration {f['penetration']:g} in", font_size=10)
-            if view == "top":
-                plotter.view_xy()
-            else:
-                plotter.view_isometric()
-                plotter.camera.elevation = -10
+        vals = np.abs(np.asarray(f["values"], float))
+        face = np.where(
+            np.isfinite(vals)[:, None], cmap(norm(np.nan_to_num(vals))), (0.8, 0.8, 0.8, 1.0)
+        )
+        lo, hi = x.reshape(-1, 3).min(axis=0), x.reshape(-1, 3).max(axis=0)
+        for j, (view, elev, azim) in enumerate((("oblique", 28, -60), ("top", 90, -90))):
+            ax = fig.add_subplot(n, 2, 2 * i + j + 1, projection="3d")
+            ax.add_collection3d(Poly3DCollection(x, facecolors=face, edgecolors="none"))
+            ax.set_xlim(lo[0], hi[0])
+            ax.set_ylim(lo[1], hi[1])
+            ax.set_zlim(0.0, max(hi[2], 1e-3))
+            ax.set_box_aspect((hi[0] - lo[0], hi[1] - lo[1], max(hi[2] - lo[2], 1e-3)))
+            ax.view_init(elev=elev, azim=azim)
+            ax.set_axis_off()
+            ax.set_title(f"{view}, penetration {f['penetration']:g} in", fontsize=9)
+    fig.colorbar(
+        cm.ScalarMappable(norm=norm, cmap=cmap),
+        ax=fig.axes,
+        shrink=0.6,
+        label="shear angle (deg); grey: no crossing",
+    )
     if title:
-        plotter.subplot(0, 0)
-        plotter.add_text(title, position="upper_right", font_size=8)
-    path = Path(path)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    plotter.screenshot(str(tmp))
-    plotter.close()
-    os.replace(tmp, path)
-    return path
+        fig.suptitle(title, fontsize=9)
+    return _save(fig, path)
 
 
 def plot_shear_map(frame: Mapping, path: Path, title: str = "") -> Path:
