@@ -21,10 +21,12 @@
 # medium.nu1 --out DIR``.
 
 # %%
+import contextlib
 import os
 import tempfile
 
-import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+with contextlib.suppress(ImportError):  # the PyPI wheel: MPI ahead of the compiled bindings
+    import dolfinx_solver  # noqa: F401  (Debian's DOLFINx has no such module)
 import numpy as np
 from mpi4py import MPI
 

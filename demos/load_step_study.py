@@ -21,10 +21,12 @@
 # TOML printed below.
 
 # %%
+import contextlib
 import os
 import tempfile
 
-import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+with contextlib.suppress(ImportError):  # the PyPI wheel: MPI ahead of the compiled bindings
+    import dolfinx_solver  # noqa: F401  (Debian's DOLFINx has no such module)
 from mpi4py import MPI
 
 import dolfinx_preform as dp

@@ -263,7 +263,7 @@ def _api_cases():
         (lambda: MeshConfig(cell=0.0), "mesh.cell"),
         (lambda: LoadingConfig(max_elongation=2.0), "loading.max_elongation"),
         (lambda: SolverConfig(cutback=1.0), "solver.cutback"),
-        (lambda: load_case("drape"), "case"),
+        (lambda: load_case("double-dome"), "case"),
     ]
 
 
