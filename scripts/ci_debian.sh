@@ -66,11 +66,21 @@ print(f"versions=\"DOLFINx {dolfinx.__version__}, petsc4py {petsc4py.__version__
     | sed 's/"//g; s/^/serial_summary="/; s/$/"/' >>/tmp/stage.env
   if [ "$PREFORM_DEBIAN_NP" != 0 ]; then
     t=$SECONDS
-    mpiexec -n "$PREFORM_DEBIAN_NP" python scripts/pytest_mpi.py -q -m "not slow" --color=no \
-      tests 2>&1 | tee /tmp/mpi.log
-    echo "mpi_rc=${PIPESTATUS[0]} mpi_s=$((SECONDS - t))" >>/tmp/stage.env
-    grep -E '[0-9]+ (passed|failed)' /tmp/mpi.log | tail -1 \
-      | sed 's/"//g; s/^/mpi_summary="/; s/$/"/' >>/tmp/stage.env
+    # in batches, each its own mpiexec (one process for the whole suite runs out of
+    # MPI communicator ids; see scripts/setup.sh)
+    mpi_rc=0
+    : >/tmp/mpi.log
+    for batch in "tests/regression" "tests/unit/test_[ab]*.py" "tests/unit/test_c*.py" \
+      "tests/unit/test_[d-m]*.py" "tests/unit/test_[n-r]*.py" "tests/unit/test_[s-z]*.py"; do
+      # shellcheck disable=SC2086  # the glob expands here, to a list of test files
+      mpiexec -n "$PREFORM_DEBIAN_NP" python scripts/pytest_mpi.py -q -m "not slow" \
+        --color=no $batch 2>&1 | tee -a /tmp/mpi.log
+      rc=${PIPESTATUS[0]}
+      [ "$rc" = 0 ] || mpi_rc=$rc
+    done
+    echo "mpi_rc=$mpi_rc mpi_s=$((SECONDS - t))" >>/tmp/stage.env
+    grep -Eo '[0-9]+ (passed|failed|skipped)' /tmp/mpi.log \
+      | awk '{n[$2] += $1} END {printf "mpi_summary=\"%d passed, %d failed, %d skipped in 6 batches\"\n", n["passed"], n["failed"], n["skipped"]}' >>/tmp/stage.env
   fi
   cp /tmp/stage.env /opt/src/.stage.env
   exit 0
