@@ -99,20 +99,13 @@ class BiasExtension:
     """The bias-extension case built from a validated case model (see ``config``)."""
 
     def __init__(self, case, comm: MPI.Comm = MPI.COMM_WORLD):
-        from ..geometry import checkerboard_model, gmsh_session
-
         self.case = case
         self.comm = comm
         spec = case.mesh.spec()
         self.spec = spec
-        with contextlib.ExitStack() as stack:
-            if comm.rank == 0:
-                stack.enter_context(gmsh_session())
-            checkerboard_model(spec, comm=comm)
-            self.preform = load_preform(None, comm)
+        self.preform = build_checkerboard(spec, comm)
         params = case.medium_parameters()
-        tw = case.tows
-        section = TowSection(E=tw.E, width=tw.width, thickness=tw.thickness, shape=tw.section)
+        section = tow_section(case.tows)
         self.sliding = case.model.formulation == "sliding"
         if self.sliding:
             from ..solver.sliding import SlidingSystem
@@ -133,14 +126,7 @@ class BiasExtension:
                 mip=case.solver.mip,
             )
         self._make_bcs()
-        options = {
-            **LINEAR_SOLVERS[case.solver.linear_solver],
-            "snes_max_it": case.solver.max_iterations,
-            "snes_rtol": case.solver.rtol,
-            "snes_atol": case.solver.atol,
-            **case.solver.petsc_options,
-        }
-        self.newton = NewtonSolver(self.system, options)
+        self.newton = NewtonSolver(self.system, newton_options(case.solver))
         self._make_measures()
 
     # -- set-up ---------------------------------------------------------------------------
@@ -334,25 +320,8 @@ class BiasExtension:
             if predictor and step > 0 and ctl.load > load_nm1:
                 x.axpy((target - ctl.load) / (ctl.load - load_nm1), u_n - u_nm1)
             sys_.apply_bc_values(x, target)
-            sys_.tow.start_step()
-            sys_.medium.reset_step_stage()
-            res = self.newton.solve(x)
+            res, ok, why = solve_step(self.newton, sys_, x, case.solver.stage_passes, self.comm)
             total_its += res.iterations
-            ok, why = res.converged, f"Newton: {res.reason} after {res.iterations} iterations"
-            # the increment's stage from its end strain (the subroutine's rule): re-solve
-            # while points change stage
-            for _ in range(case.solver.stage_passes):
-                if not ok:
-                    break
-                sys_.store(x)
-                if self.comm.allreduce(sys_.medium.update_step_stage()) == 0:
-                    break
-                sys_.tow.start_step()
-                again = self.newton.solve(x)
-                total_its += again.iterations
-                res.iterations += again.iterations
-                ok = again.converged
-                why = f"Newton (stage update): {again.reason} after {again.iterations} iterations"
             suggested = None
             if ok:
                 sys_.store(x)
@@ -440,3 +409,56 @@ class BiasExtension:
             wall_time=time.perf_counter() - t0,
             history=history,
         )
+
+
+def build_checkerboard(spec, comm: MPI.Comm):
+    """The membrane and tow meshes of the checkerboard ``spec`` (gmsh on rank 0)."""
+    from ..geometry import checkerboard_model, gmsh_session
+
+    with contextlib.ExitStack() as stack:
+        if comm.rank == 0:
+            stack.enter_context(gmsh_session())
+        checkerboard_model(spec, comm=comm)
+        return load_preform(None, comm)
+
+
+def tow_section(tows) -> TowSection:
+    """The tow section of a case's ``tows`` table."""
+    return TowSection(E=tows.E, width=tows.width, thickness=tows.thickness, shape=tows.section)
+
+
+def newton_options(solver) -> dict:
+    """PETSc options of a case's ``solver`` table: the linear solver's set, Newton's
+    iteration limit and tolerances, then the user's ``petsc_options``."""
+    return {
+        **LINEAR_SOLVERS[solver.linear_solver],
+        "snes_max_it": solver.max_iterations,
+        "snes_rtol": solver.rtol,
+        "snes_atol": solver.atol,
+        **solver.petsc_options,
+    }
+
+
+def solve_step(newton, system, x, stage_passes: int, comm: MPI.Comm):
+    """Newton on one load step from x (the load already applied), then the stage rule.
+
+    The increment's stage follows its end strain (the subroutine's rule): the step is
+    re-solved, at most ``stage_passes`` times, while points change stage. Returns
+    ``(result, ok, why)``; ``result.iterations`` counts every pass.
+    """
+    system.tow.start_step()
+    system.medium.reset_step_stage()
+    res = newton.solve(x)
+    ok, why = res.converged, f"Newton: {res.reason} after {res.iterations} iterations"
+    for _ in range(stage_passes):
+        if not ok:
+            break
+        system.store(x)
+        if comm.allreduce(system.medium.update_step_stage()) == 0:
+            break
+        system.tow.start_step()
+        again = newton.solve(x)
+        res.iterations += again.iterations
+        ok = again.converged
+        why = f"Newton (stage update): {again.reason} after {again.iterations} iterations"
+    return res, ok, why

@@ -36,7 +36,6 @@ Contact is nodal penalty (:mod:`..solver.nodal`); the penalty rule is documented
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import time
@@ -45,9 +44,7 @@ import numpy as np
 from mpi4py import MPI
 
 from .. import compat, tags
-from ..materials.tow import TowSection
 from ..materials.transition_medium import TransitionMedium
-from ..mesh import load_preform
 from ..post.measures import cell_node_positions, corner_jacobians
 from ..solver.explicit import lumped_mass
 from ..solver.newton import NewtonSolver
@@ -55,7 +52,13 @@ from ..solver.nodal import BackwardEulerInertia, NodalSpace, PenaltyContact, Poi
 from ..solver.stepping import StepControl
 from ..solver.system import CoupledSystem, Dirichlet
 from ..tools import HolderPlate, Sphere
-from .bias_extension import RunOutcome
+from .bias_extension import (
+    RunOutcome,
+    build_checkerboard,
+    newton_options,
+    solve_step,
+    tow_section,
+)
 
 import dolfinx.fem as fem  # isort: skip
 
@@ -105,24 +108,17 @@ class Drape:
     """The hemisphere drape built from a validated :class:`~..config.DrapeCase`."""
 
     def __init__(self, case, comm: MPI.Comm = MPI.COMM_WORLD):
-        from ..geometry import checkerboard_model, gmsh_session
-
         self.case = case
         self.comm = comm
         spec = case.mesh.spec()
         self.spec = spec
-        with contextlib.ExitStack() as stack:
-            if comm.rank == 0:
-                stack.enter_context(gmsh_session())
-            checkerboard_model(spec, comm=comm)
-            self.preform = load_preform(None, comm)
+        self.preform = build_checkerboard(spec, comm)
         params = case.medium_parameters()
         tw = case.tows
-        section = TowSection(E=tw.E, width=tw.width, thickness=tw.thickness, shape=tw.section)
         self.system = CoupledSystem(
             self.preform,
             lambda mesh: TransitionMedium(mesh, params),
-            section,
+            tow_section(tw),
             mip=case.solver.mip,
             tow_compression_ratio=tw.compression_ratio,
             tow_slack_strain=tw.slack_strain,
@@ -156,13 +152,7 @@ class Drape:
         self.inertia = BackwardEulerInertia(self.nodes, mass)
         self._symmetry()
         sys_.nodal_terms = [self.contact, self.inertia, self.spring]
-        options = {
-            "snes_max_it": case.solver.max_iterations,
-            "snes_rtol": case.solver.rtol,
-            "snes_atol": case.solver.atol,
-            **case.solver.petsc_options,
-        }
-        self.newton = NewtonSolver(sys_, options)
+        self.newton = NewtonSolver(sys_, newton_options(case.solver))
         self._make_measures()
 
     # -- set-up ---------------------------------------------------------------------------
@@ -247,7 +237,9 @@ class Drape:
         local = float(ang[off].max()) if off.any() else 0.0
         return self.comm.allreduce(local, op=MPI.MAX)
 
-    def measures(self) -> dict[str, float]:
+    def measures(self, min_jacobian: float | None = None) -> dict[str, float]:
+        """The history's measures of the current state; ``min_jacobian``, when the
+        caller already has the smallest corner area ratio, is not computed again."""
         comm = self.comm
         sys_ = self.system
         u = sys_.u.x.array
@@ -255,16 +247,18 @@ class Drape:
         a = self.angle.x.array
         s, n = comm.allreduce(float(a[self._pole].sum())), comm.allreduce(len(self._pole))
         shear = np.abs(90.0 - a[self._crossing])
-        mesh = self.preform.membrane
-        n_local = mesh.topology.index_map(2).size_local
-        cj = corner_jacobians(mesh, sys_.u)[:n_local]
+        if min_jacobian is None:
+            mesh = self.preform.membrane
+            n_local = mesh.topology.index_map(2).size_local
+            cj = corner_jacobians(mesh, sys_.u)[:n_local]
+            min_jacobian = comm.allreduce(float(cj.min(initial=np.inf)), op=MPI.MIN)
         tow_eps = self._tow_strain()
         un = self._nodal_u()
         out = {
             "punch_force": -float(self.contact.tool_force(u, self._load, self.punch)[2]),
             "pole_half_angle": 0.5 * s / n,
             "max_shear_angle": comm.allreduce(float(shear.max(initial=0.0)), op=MPI.MAX),
-            "min_jacobian": comm.allreduce(float(cj.min(initial=np.inf)), op=MPI.MIN),
+            "min_jacobian": min_jacobian,
             "max_tow_strain": comm.allreduce(float(tow_eps.max(initial=-np.inf)), op=MPI.MAX),
             "max_tool_penetration": self.contact.max_penetration(u, self._load),
             "wrinkling": self.wrinkling(),
@@ -394,23 +388,8 @@ class Drape:
             self.contact.start_step(u_n.array_r)
             self._predict(x, target, first=step == 0)
             sys_.apply_bc_values(x, target)
-            sys_.tow.start_step()
-            sys_.medium.reset_step_stage()
-            res = self.newton.solve(x)
+            res, ok, why = solve_step(self.newton, sys_, x, case.solver.stage_passes, self.comm)
             total_its += res.iterations
-            ok, why = res.converged, f"Newton: {res.reason} after {res.iterations} iterations"
-            for _ in range(case.solver.stage_passes):
-                if not ok:
-                    break
-                sys_.store(x)
-                if self.comm.allreduce(sys_.medium.update_step_stage()) == 0:
-                    break
-                sys_.tow.start_step()
-                again = self.newton.solve(x)
-                total_its += again.iterations
-                res.iterations += again.iterations
-                ok = again.converged
-                why = f"Newton (stage update): {again.reason} after {again.iterations} iterations"
             if ok:
                 sys_.store(x)
                 mesh = self.preform.membrane
@@ -434,7 +413,7 @@ class Drape:
             dd = target - ctl.load
             ctl.accept(target, res.iterations)
             step += 1
-            m = self.measures()
+            m = self.measures(min_jacobian=min_cj)
             work += 0.5 * (force_n + m["punch_force"]) * dd
             force_n = m["punch_force"]
             diss += d_diss
