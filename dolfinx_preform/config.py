@@ -576,10 +576,17 @@ class SolverConfig(_Model):
         ge=1e-4,
         lt=1,
     )
+    stage_rule: Literal["path", "step"] = Field(
+        "path",
+        description="how a load step's stress increment takes the medium's stages: 'path' "
+        "integrates dσ = C(stage) dE exactly along the step's straight strain path (no "
+        "step-size error from the stage switches); 'step' holds one stage per step "
+        "(re-solved while points change stage, solver.stage_passes)",
+    )
     stage_passes: int = _integer(
         4,
-        "re-solves of a step while points change stage (the stage follows the end strain, "
-        "as in the subroutine; 0: the stage lags one step)",
+        "with stage_rule = 'step': re-solves of a step while points change stage (the "
+        "stage follows the end strain, as in the subroutine; 0: the stage lags one step)",
         ge=0,
     )
     method: Literal["implicit", "explicit"] = Field(

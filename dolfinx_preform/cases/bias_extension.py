@@ -112,7 +112,7 @@ class BiasExtension:
 
             self.system = SlidingSystem(
                 self.preform,
-                lambda mesh: TransitionMedium(mesh, params),
+                lambda mesh: TransitionMedium(mesh, params, stage_rule=case.solver.stage_rule),
                 section,
                 mip=case.solver.mip,
                 k_normal=case.model.k_normal or None,
@@ -121,7 +121,7 @@ class BiasExtension:
         else:
             self.system = CoupledSystem(
                 self.preform,
-                lambda mesh: TransitionMedium(mesh, params),
+                lambda mesh: TransitionMedium(mesh, params, stage_rule=case.solver.stage_rule),
                 section,
                 mip=case.solver.mip,
             )

@@ -117,7 +117,7 @@ class Drape:
         tw = case.tows
         self.system = CoupledSystem(
             self.preform,
-            lambda mesh: TransitionMedium(mesh, params),
+            lambda mesh: TransitionMedium(mesh, params, stage_rule=case.solver.stage_rule),
             tow_section(tw),
             mip=case.solver.mip,
             tow_compression_ratio=tw.compression_ratio,

@@ -41,7 +41,10 @@ from .reference import TransitionMediumParameters, stage_of
 
 import dolfinx.fem as fem  # isort: skip
 
-__all__ = ["QUADRATURE_DEGREE", "MediumState", "TransitionMedium"]
+__all__ = ["QUADRATURE_DEGREE", "STAGE_RULES", "MediumState", "TransitionMedium"]
+
+#: How a step's stress increment picks its stage (see :meth:`TransitionMedium.stress_voigt`).
+STAGE_RULES = ("path", "step")
 
 #: 2 × 2 Gauss points on the quadrilaterals (full integration).
 QUADRATURE_DEGREE = 2
@@ -68,9 +71,19 @@ class TransitionMedium:
         stage_n: converged stage (1, 2, 3) at the quadrature points.
     """
 
-    def __init__(self, mesh, params: TransitionMediumParameters | None = None):
+    def __init__(
+        self, mesh, params: TransitionMediumParameters | None = None, stage_rule: str = "path"
+    ):
+        if stage_rule not in STAGE_RULES:
+            raise ValueError(f"stage_rule must be one of {STAGE_RULES}, not {stage_rule!r}")
         self.mesh = mesh
         self.params = params or TransitionMediumParameters()
+        self.stage_rule = stage_rule
+        p = self.params
+        moduli = ((p.E1, p.nu1), (p.E2, p.nu2), (p.E3, p.nu3))
+        # plane-stress Hooke per stage: E/(1−ν²) [[1, ν], [ν, 1]]
+        self._stage_c11 = tuple(E / (1.0 - nu**2) for E, nu in moduli)
+        self._stage_c12 = tuple(E * nu / (1.0 - nu**2) for E, nu in moduli)
         cell = mesh.basix_cell()
         qv = basix.ufl.quadrature_element(cell, value_shape=(3,), degree=QUADRATURE_DEGREE)
         qs = basix.ufl.quadrature_element(cell, value_shape=(), degree=QUADRATURE_DEGREE)
@@ -104,17 +117,49 @@ class TransitionMedium:
         return ufl.as_vector([E[0, 0], E[1, 1], 2.0 * E[0, 1]])
 
     def stress_voigt(self, u):
-        """Trial stress [σ₁₁, σ₂₂, σ₁₂] (psi) = σₙ + C(kₙ) : (E(u) − Eₙ)."""
+        """Trial stress [σ₁₁, σ₂₂, σ₁₂] (psi) of the step from the converged state to u.
+
+        ``stage_rule = "path"``: σₙ + Σₖ fₖ Cₖ : ΔE, the rate form dσ = C(stage(e₂₂)) dE
+        integrated exactly along the straight strain path Eₙ → E(u), fₖ being the share
+        of that path whose transverse strain lies in stage k. ``"step"``: σₙ + C(k) : ΔE
+        with the increment's stage k held fixed (see :meth:`update_step_stage`).
+        """
         d = self.strain_voigt(u) - self.strain_n
         p = self.params
         s_n = self.stress_n
+        if self.stage_rule == "path":
+            shares = self._path_shares(self.strain_n[1], self.strain_voigt(u)[1])
+            c11 = sum(f * c for f, c in zip(shares, self._stage_c11, strict=True))
+            c12 = sum(f * c for f, c in zip(shares, self._stage_c12, strict=True))
+        else:
+            c11, c12 = self._c11, self._c12
         return ufl.as_vector(
             [
-                s_n[0] + self._c11 * d[0] + self._c12 * d[1],
-                s_n[1] + self._c12 * d[0] + self._c11 * d[1],
+                s_n[0] + c11 * d[0] + c12 * d[1],
+                s_n[1] + c12 * d[0] + c11 * d[1],
                 s_n[2] + p.capa * p.G * d[2],
             ]
         )
+
+    def _path_shares(self, e_n, e):
+        """Shares (f₁, f₂, f₃) of the straight path e_n → e (transverse strain) that lie in
+        each stage: stage 1 above eps_stage2, stage 3 below eps_stage3 (the subroutine's
+        comparisons, :func:`.reference.stage_of`). Continuous in e; for a vanishing
+        increment, the stage of e."""
+        a, b = self.params.eps_stage2, self.params.eps_stage3
+        lo, hi = ufl.min_value(e_n, e), ufl.max_value(e_n, e)
+        span = hi - lo
+        tiny = 1e-14
+        safe = ufl.max_value(span, tiny)
+        len1 = ufl.max_value(hi - ufl.max_value(lo, a), 0.0)
+        len3 = ufl.max_value(ufl.min_value(hi, b) - lo, 0.0)
+        f1 = ufl.conditional(
+            ufl.gt(span, tiny), len1 / safe, ufl.conditional(ufl.gt(e, a), 1.0, 0.0)
+        )
+        f3 = ufl.conditional(
+            ufl.gt(span, tiny), len3 / safe, ufl.conditional(ufl.lt(e, b), 1.0, 0.0)
+        )
+        return f1, 1.0 - f1 - f3, f3
 
     def residual(self, u, v):
         """∫ t₀ σ : δE dA₀ (lbf·in per unit virtual displacement)."""
@@ -194,6 +239,8 @@ class TransitionMedium:
         the load loop re-solves the step until no point changes stage. Returns how many
         of this rank's points changed.
         """
+        if self.stage_rule == "path":
+            return 0  # the path rule takes every stage the step passes through already
         self._tmp3.interpolate(self._e_strain)
         new = stage_of(self._tmp3.x.array.reshape(-1, 3)[:, 1], self.params)
         changed = int(np.count_nonzero(new != self._step_stage))

@@ -80,12 +80,15 @@ gives λ(t) = λ_end · s(t / T) with s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, so ve
 accelerations start and end at zero. A step may be shortened to land on an output time.
 
 **History** of the transition medium: ``medium.commit()`` every ``commit_every`` steps.
-The trial stress between commits is σₙ + C(kₙ) : (E(u) − Eₙ), so while the stage does not
-change the result does not depend on ``commit_every`` (the law is then linear in the
-Hencky strain: path-independent; round-off only, 2e-8 measured); the stage is picked at a
-commit from the transverse strain, so ``commit_every`` delays a stage switch by up to that
-many steps, a first-order effect (tested: 0.9 % of the force for 5 steps of 2e-4 s,
-4.5 % for 25, with the thresholds lowered so that the stages switch early).
+The trial stress between commits is the medium's step from the last commit (see
+:meth:`..materials.transition_medium.TransitionMedium.stress_voigt`), so while the stage
+does not change the result does not depend on ``commit_every`` (the law is then linear in
+the Hencky strain: path-independent; round-off only, 2e-8 measured). With the default
+``solver.stage_rule = "path"`` a stage switch between commits happens at the threshold
+(0.05 % of the force for 5 steps of 2e-4 s, 0.03 % for 25, thresholds lowered so that the
+stages switch early); with ``"step"`` the stage is picked at a commit, so
+``commit_every`` delays a switch by up to that many steps, a first-order effect (0.9 %
+for 5 steps, 4.5 % for 25).
 
 **Energies** (lbf·in), accumulated on each rank and reduced on request:
 internal W_int = Σ ½ (fₙ + fₙ₊₁) · Δu (work of the internal forces, all dofs), external

@@ -330,14 +330,18 @@ def test_quasi_static_run_matches_the_implicit_solver(comm):
     assert end["internal_energy"] == pytest.approx(end["external_work"], rel=1e-5)
 
 
-def test_commit_frequency_matters_only_through_stage_switches(comm):
+@pytest.mark.parametrize("rule", ["path", "step"])
+def test_commit_frequency_matters_only_through_stage_switches(comm, rule):
     """In stage 1 the history law is linear in the Hencky strain: the history does not
     depend on commit_every but for round-off (measured 2e-8 relative: σₙ and Eₙ are
     re-evaluated at every commit). With stage switches in the run (thresholds lowered to
-    -0.02 / -0.05) a commit every N steps delays a switch by up to N steps: measured
-    (cell 2/3 to 3 %, 2e-4 s steps, 0.3 s) the largest force difference against
-    commit_every = 1 is 0.9 % for N = 5 and 4.5 % for N = 25, first order in N."""
-    sets = {"mesh.cell": CELL_2_3, "loading.max_elongation": 0.02}
+    -0.02 / -0.05), under ``solver.stage_rule = "step"`` a commit every N steps delays a
+    switch by up to N steps: measured (cell 2/3 to 3 %, 2e-4 s steps, 0.3 s) the largest
+    force difference against commit_every = 1 is 0.9 % for N = 5 and 4.5 % for N = 25,
+    first order in N. The "path" rule switches at the threshold whatever the commits:
+    measured 0.05 % for N = 5 and 0.03 % for N = 25 (the strain path between commits is
+    not quite straight)."""
+    sets = {"mesh.cell": CELL_2_3, "loading.max_elongation": 0.02, "solver.stage_rule": rule}
 
     def forces(every, **more):
         run = ExplicitBiasExtension(
@@ -363,8 +367,11 @@ def test_commit_frequency_matters_only_through_stage_switches(comm):
     g25, _ = forces(25, **low)
     assert stage == 3.0
     d5, d25 = (np.max(np.abs(g - g1) / np.abs(g1)) for g in (g5, g25))
-    assert d5 < 0.02 and d25 < 0.08
-    assert 3.0 < d25 / d5 < 7.0  # first order in the lag
+    if rule == "step":
+        assert d5 < 0.02 and d25 < 0.08
+        assert 3.0 < d25 / d5 < 7.0  # first order in the lag
+    else:
+        assert d5 < 2e-3 and d25 < 2e-3  # no lag: a tenth of the step rule's N = 5 gap
 
 
 def test_mass_scaling_is_a_change_of_time_scale(comm):

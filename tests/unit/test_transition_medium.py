@@ -31,11 +31,12 @@ def _hencky_voigt(A):
     return np.array([E[0, 0], E[1, 1], 2 * E[0, 1]])
 
 
+@pytest.mark.parametrize("rule", ["path", "step"])
 @pytest.mark.parametrize("n", [200, 800])
-def test_law_matches_reference_driver_through_three_stages(comm, n):
+def test_law_matches_reference_driver_through_three_stages(comm, n, rule):
     p = TransitionMediumParameters()
     mesh = one_quad_mesh(comm)
-    law = TransitionMedium(mesh, p)
+    law = TransitionMedium(mesh, p, stage_rule=rule)
     V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
     u = fem.Function(V)
     law.make_commit(u)
@@ -59,8 +60,9 @@ def test_law_matches_reference_driver_through_three_stages(comm, n):
     # Until the first threshold crossing both integrate C1 exactly: identical to round-off.
     first = stages.index(2)
     np.testing.assert_allclose(stresses[: first - 1], ref[: first - 1], rtol=1e-10, atol=1e-10)
-    # The DOLFINx law takes the stage of the last converged state (one increment late), so
-    # at each of the two crossings it spends at most one increment with the old stiffness:
+    # The subroutine takes the stage of the last converged state (one increment late); the
+    # "step" rule does the same, the "path" rule switches stage exactly at the threshold.
+    # Either way, at each of the two crossings the two differ over at most one increment:
     # the gap is bounded by sum over crossings of |C_new - C_old|_inf * |increment|_inf.
     C = [p.stiffness(k) for k in (1, 2, 3)]
     dmax = np.abs(np.diff(path, axis=0)).max()
@@ -91,7 +93,7 @@ def test_snapshot_and_restore_the_history(comm):
     that the trial stress uses (the explicit solver's step back to a checked state)."""
     p = TransitionMediumParameters()
     mesh = one_quad_mesh(comm)
-    law = TransitionMedium(mesh, p)
+    law = TransitionMedium(mesh, p, stage_rule="step")
     V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
     u = fem.Function(V)
     law.make_commit(u)
@@ -119,3 +121,55 @@ def test_snapshot_and_restore_the_history(comm):
     np.testing.assert_array_equal(law.stress_n.x.array, later.stress)
     with pytest.raises(ValueError, match="does not fit"):
         law.restore(type(saved)(np.zeros(saved.strain.size + 3), saved.stress, saved.stage))
+
+
+def _coaxial(a, b):
+    """Homogeneous map with Hencky strain diag(a, b): a straight path in strain space."""
+    return np.diag([np.exp(a), np.exp(b), 1.0])
+
+
+@pytest.mark.parametrize("steps", [1, 3, 17])
+def test_path_rule_integrates_the_trilinear_law_exactly(comm, steps):
+    """The "path" rule's stress after any number of steps along a straight strain path
+    equals the closed-form integral of dσ = C(stage(e₂₂)) dE, whatever the step count:
+    the step size does not enter (the "step" rule carries a first-order error instead)."""
+    p = TransitionMediumParameters()
+    mesh = one_quad_mesh(comm)
+    law = TransitionMedium(mesh, p, stage_rule="path")
+    V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+    u = fem.Function(V)
+    law.make_commit(u)
+    a, b = 0.3, -1.0  # transverse compaction through both thresholds (-0.45, -0.80)
+    for s in np.linspace(0.0, 1.0, steps + 1)[1:]:
+        u.interpolate(lambda x, s=s: (_coaxial(a * s, b * s) - np.eye(3)) @ x)
+        law.commit()
+    # closed form: share of the transverse path 0 → b in each stage
+    shares = np.array([-p.eps_stage2, p.eps_stage2 - p.eps_stage3, p.eps_stage3 - b]) / -b
+    expected = sum(
+        f * p.stiffness(k) @ np.array([a, b, 0.0]) for f, k in zip(shares, (1, 2, 3), strict=True)
+    )
+    got = law.stress_n.x.array.reshape(-1, 3)
+    if got.size:
+        np.testing.assert_allclose(got, np.tile(expected, (got.shape[0], 1)), rtol=1e-9, atol=1e-10)
+        assert np.all(law.stage_n.x.array == 3)
+
+
+def test_path_rule_is_continuous_at_the_thresholds(comm):
+    """Across a threshold the path rule's stress is continuous in the strain (the
+    increment is split at the crossing), so Newton sees no jump."""
+    p = TransitionMediumParameters()
+    mesh = one_quad_mesh(comm)
+    law = TransitionMedium(mesh, p, stage_rule="path")
+    V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+    u = fem.Function(V)
+    law.make_commit(u)
+    sig = fem.Function(law.Q3)
+    expr = law.expression(law.stress_voigt(u))
+    vals = []
+    for b in (p.eps_stage2 + 1e-9, p.eps_stage2 - 1e-9, p.eps_stage3 + 1e-9, p.eps_stage3 - 1e-9):
+        u.interpolate(lambda x, b=b: (_coaxial(0.0, b) - np.eye(3)) @ x)
+        sig.interpolate(expr)
+        vals.append(sig.x.array.reshape(-1, 3)[:1].copy())
+    if vals[0].size:
+        assert np.abs(vals[0] - vals[1]).max() < 1e-6  # psi; C ~ 200 psi × 2e-9 strain
+        assert np.abs(vals[2] - vals[3]).max() < 1e-6
