@@ -1,32 +1,41 @@
-"""Restart checkpoints of the implicit load loop: our own files, partition independent.
+"""Restart checkpoints of the load loops: our own files, partition independent.
 
-Every ``output.checkpoint_every`` converged steps the load loop writes
-``DIR/checkpoints/step-NNNNNN/``:
+Every ``output.checkpoint_every`` converged steps (history rows for an explicit run) a
+run writes ``DIR/checkpoints/step-NNNNNN/``:
 
-``rank-RRRRR.npz``  one file per rank: the rank's owned values, each keyed by a global,
-                    partition-independent index: the last two converged unknown vectors
-                    (membrane displacement per input node of the mesh; with sliding tows
-                    the tow displacement per tow node too; in) and the transition
-                    medium's converged history at the quadrature points (strain, stress
-                    in psi, stage) per input cell of the membrane and point;
-``frames.pkl``      rank 0: the deformed-shape frames gathered so far (for the picture);
-``meta.json``       written last, atomically: the step-control state (load, increment,
-                    previous load), counters, load-loop time, every history row written
-                    so far, the number of ranks and the resolved case.
+``rank-RRRRR.npz``  one file per rank: the rank's owned values of every per-entity array
+                    of the state, each keyed by a global, partition-independent index
+                    (``keys:node``: the membrane's input node number; ``keys:tow_node``:
+                    the tow mesh's; ``keys:qp``: input cell · points per cell + point of
+                    the membrane's quadrature points). For the implicit bias case: the
+                    last two converged unknown vectors (in; with sliding tows the tows'
+                    own unknowns too) and the transition medium's converged history (every
+                    array of its ``snapshot()``: strain, stress in psi, stage, ...); other
+                    runs add their own (the drape: the backward-Euler velocity; explicit
+                    runs: velocity, acceleration, internal force);
+``*.pkl``           rank 0: the deformed-shape frames gathered so far (for the pictures),
+                    and whatever else a run keeps on rank 0 only;
+``meta.json``       written last, atomically: which key set each array is on, the
+                    step-control state, counters, load-loop time, running sums, every
+                    history row written so far, the number of ranks and the resolved case.
 
 A checkpoint counts only once its ``meta.json`` exists (every rank file is fsync'ed and
 renamed into place before it), so a run killed while writing one falls back to the
 previous checkpoint; older complete checkpoints are then removed. Restarting
-(:func:`find_checkpoint`, :func:`check_same_case`, :func:`restore`) puts the values back by
-their keys: a rank reads its own file when the partition is unchanged (same ranks, same
-owned keys) and otherwise every rank file of the checkpoint, so any number of ranks can
-restart any checkpoint (at the price of reading all of it on every rank). The tows carry
-no state across steps (the MIP force starts from N(u) each step), so nothing else is
-needed to continue bit for bit. Units: inch, psi, s.
+(:func:`find_checkpoint`, :func:`check_same_case`, :func:`read_arrays`) puts the values
+back by their keys: a rank reads its own file when the partition is unchanged (same
+ranks, same owned keys) and otherwise every rank file of the checkpoint, so any number of
+ranks can restart any checkpoint (at the price of reading all of it on every rank). The
+tows carry no state across steps (the MIP force starts from N(u) each step).
+
+:func:`write_checkpoint` and :func:`read_arrays` are the generic pair (any run: its
+arrays, their key sets, its meta data); :class:`Checkpointer` and :func:`restore` are the
+implicit bias case's use of them. Units: inch, psi, s.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -49,13 +58,20 @@ __all__ = [
     "LoopState",
     "check_same_case",
     "find_checkpoint",
+    "medium_arrays",
+    "node_keys",
+    "qp_keys",
+    "read_arrays",
     "read_meta",
+    "read_pickle",
     "restore",
+    "restore_medium",
+    "write_checkpoint",
 ]
 
 CHECKPOINT_DIR = "checkpoints"
 META = "meta.json"
-FORMAT = "dolfinx_preform-checkpoint-1"
+FORMAT = "dolfinx_preform-checkpoint-2"
 
 
 @dataclass
@@ -76,13 +92,17 @@ class LoopState:
     vectors: tuple | None = None
 
 
-# --- keys -------------------------------------------------------------------------------
+# --- keys ---------------------------------------------------------------------------
 
 
-def _node_keys(V) -> np.ndarray:
+def node_keys(V) -> np.ndarray:
+    """Input node number of each owned dof block of the P1 space ``V``."""
     from .coupling import owned_node_input_indices
 
     return owned_node_input_indices(V)
+
+
+_node_keys = node_keys
 
 
 def _qp_layout(medium) -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +114,11 @@ def _qp_layout(medium) -> tuple[np.ndarray, np.ndarray]:
     orig = np.asarray(mesh.topology.original_cell_index[:n_cells], dtype=np.int64)
     keys = (orig[:, None] * nq + np.arange(nq)[None, :]).ravel()
     return keys, dofs.ravel()
+
+
+def qp_keys(medium) -> np.ndarray:
+    """Keys of this rank's owned quadrature points of the medium (input cell·nq + q)."""
+    return _qp_layout(medium)[0]
 
 
 def _sliding(system) -> bool:
@@ -116,6 +141,68 @@ def _set_vector(system, x, us: np.ndarray, ut: np.ndarray | None) -> None:
         x.array[:] = us.ravel()
 
 
+# --- the medium's history, generically ----------------------------------------------------
+
+
+def _fields_of(state) -> dict[str, np.ndarray]:
+    if dataclasses.is_dataclass(state):
+        return {f.name: getattr(state, f.name) for f in dataclasses.fields(state)}
+    return dict(state)
+
+
+def _rebuild(state, values: dict[str, np.ndarray]):
+    if dataclasses.is_dataclass(state):
+        return dataclasses.replace(state, **values)
+    return type(state)(values)
+
+
+def medium_arrays(medium) -> dict[str, np.ndarray]:
+    """Every array of ``medium.snapshot()`` at this rank's owned quadrature points:
+    ``"medium.<name>"`` -> (points, block size) on the ``qp`` key set.
+
+    Whatever history the medium keeps goes in (the arrays of its own snapshot), so a
+    medium that gains a history variable is checkpointed without changes here."""
+    _keys, qdofs = _qp_layout(medium)
+    n_local = medium.Q.dofmap.index_map.size_local + medium.Q.dofmap.index_map.num_ghosts
+    out = {}
+    for name, a in _fields_of(medium.snapshot()).items():
+        a = np.asarray(a)
+        if a.size % n_local:
+            raise ValueError(f"medium history {name!r}: {a.size} values on {n_local} points")
+        out[f"medium.{name}"] = a.reshape(n_local, -1)[qdofs].copy()
+    return out
+
+
+def restore_medium(medium, arrays: dict[str, np.ndarray]) -> None:
+    """Put :func:`medium_arrays` (in this rank's owned-point order) back into ``medium``
+    through its ``restore()``; ghost points get their owners' values. Collective."""
+    import dolfinx.fem as fem
+
+    _keys, qdofs = _qp_layout(medium)
+    n_local = medium.Q.dofmap.index_map.size_local + medium.Q.dofmap.index_map.num_ghosts
+    state = medium.snapshot()
+    now = _fields_of(state)
+    missing = [n for n in now if f"medium.{n}" not in arrays]
+    if missing:
+        raise InputError(
+            "--restart",
+            f"the checkpoint holds no medium history {missing[0]!r}: must be a checkpoint "
+            "of this version's transition medium",
+        )
+    tmp = fem.Function(medium.Q)
+    new = {}
+    for name, a in now.items():
+        full = np.array(a, copy=True)
+        blocks = full.reshape(n_local, -1)
+        blocks[qdofs] = np.asarray(arrays[f"medium.{name}"]).reshape(len(qdofs), -1)
+        for c in range(blocks.shape[1]):  # ghost points from their owners
+            tmp.x.array[:] = blocks[:, c]
+            tmp.x.scatter_forward()
+            blocks[:, c] = tmp.x.array
+        new[name] = full
+    medium.restore(_rebuild(state, new))
+
+
 # --- writing ----------------------------------------------------------------------------
 
 
@@ -130,6 +217,78 @@ def _save_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _pickle_durable(path: Path, obj) -> None:
+    with open(path, "wb") as fh:
+        pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def write_checkpoint(
+    root: str | os.PathLike,
+    step: int,
+    comm,
+    *,
+    keys: dict[str, np.ndarray],
+    arrays: dict[str, tuple[str, np.ndarray]],
+    meta: dict,
+    rank0: dict[str, Any] | None = None,
+) -> Path:
+    """Write the checkpoint ``root/step-NNNNNN`` and remove older ones. Collective.
+
+    ``keys``: key set name -> this rank's owned keys (int64); ``arrays``: name ->
+    (key set, values whose first axis follows those keys); ``meta``: JSON data (the
+    format, step, ranks and array layout are added); ``rank0``: name -> object pickled
+    by rank 0 into ``name.pkl`` (what only rank 0 holds). ``meta.json`` is written last.
+    """
+    root = Path(root)
+    target = root / f"step-{step:06d}"
+
+    def make() -> None:
+        if target.exists():  # a torn attempt at the same step (no meta.json)
+            shutil.rmtree(target)
+        target.mkdir(parents=True)
+
+    _on_rank0(comm, make)
+    data = {f"keys:{k}": np.asarray(v, dtype=np.int64) for k, v in keys.items()}
+    for name, (kset, values) in arrays.items():
+        assert len(values) == len(data[f"keys:{kset}"]), name
+        data[name] = values
+    error = None
+    try:
+        _save_npz_atomic(target / f"rank-{comm.rank:05d}.npz", data)
+    except OSError as e:
+        error = f"rank {comm.rank}: {e}"
+    errors = [e for e in comm.allgather(error) if e]
+    if errors:
+        raise OSError(f"writing checkpoint {target}: {errors[0]}")
+
+    def finish() -> None:
+        for name, obj in (rank0 or {}).items():
+            _pickle_durable(target / f"{name}.pkl", obj)
+        _fsync_dir(target)
+
+    _on_rank0(comm, finish)
+    full = {
+        "format": FORMAT,
+        "step": int(step),
+        "ranks": comm.size,
+        "layout": {name: kset for name, (kset, _v) in arrays.items()},
+        **meta,
+    }
+    # json writes floats by repr: they read back bit for bit
+    write_json_atomic(target / META, full, comm)
+
+    def prune() -> None:  # older complete checkpoints, and torn ones
+        for old in root.glob("step-*"):
+            if old != target:
+                shutil.rmtree(old, ignore_errors=True)
+        _fsync_dir(root)
+
+    _on_rank0(comm, prune)
+    return target
 
 
 class Checkpointer:
@@ -156,55 +315,18 @@ class Checkpointer:
         return True
 
     def write(self, run, state: LoopState, u_n, u_nm1) -> Path:
-        comm = self.comm
         sys_ = run.system
         medium = sys_.medium
-        target = self.root / f"step-{state.step:06d}"
-
-        def make() -> None:
-            if target.exists():  # a torn attempt at the same step (no meta.json)
-                shutil.rmtree(target)
-            target.mkdir(parents=True)
-
-        _on_rank0(comm, make)
-        qkeys, qdofs = _qp_layout(medium)
-        nq = len(qkeys)
         us, ut = _vector_parts(sys_, u_n)
         vs, vt = _vector_parts(sys_, u_nm1)
-        arrays = {
-            "node_keys": _node_keys(sys_.Vs),
-            "u_n": us,
-            "u_nm1": vs,
-            "qp_keys": qkeys,
-            "strain_n": medium.strain_n.x.array.reshape(-1, 3)[qdofs].copy(),
-            "stress_n": medium.stress_n.x.array.reshape(-1, 3)[qdofs].copy(),
-            "stage_n": medium.stage_n.x.array[qdofs].copy(),
-        }
-        assert arrays["strain_n"].shape == (nq, 3)
+        keys = {"node": node_keys(sys_.Vs), "qp": qp_keys(medium)}
+        arrays = {"u_n": ("node", us), "u_nm1": ("node", vs)}
+        arrays.update({k: ("qp", v) for k, v in medium_arrays(medium).items()})
         if ut is not None:
-            arrays["tow_node_keys"] = _node_keys(sys_.Vt)
-            arrays["t_n"] = ut
-            arrays["t_nm1"] = vt
-        error = None
-        try:
-            _save_npz_atomic(target / f"rank-{comm.rank:05d}.npz", arrays)
-        except OSError as e:
-            error = f"rank {comm.rank}: {e}"
-        errors = [e for e in comm.allgather(error) if e]
-        if errors:
-            raise OSError(f"writing checkpoint {target}: {errors[0]}")
-
-        def finish() -> None:
-            with open(target / "frames.pkl", "wb") as fh:
-                pickle.dump(state.frames, fh, protocol=pickle.HIGHEST_PROTOCOL)
-                fh.flush()
-                os.fsync(fh.fileno())
-            _fsync_dir(target)
-
-        _on_rank0(comm, finish)
+            keys["tow_node"] = node_keys(sys_.Vt)
+            arrays["t_n"] = ("tow_node", ut)
+            arrays["t_nm1"] = ("tow_node", vt)
         meta = {
-            "format": FORMAT,
-            "step": state.step,
             "load": state.load,
             "increment": state.increment,
             "load_nm1": state.load_nm1,
@@ -212,21 +334,19 @@ class Checkpointer:
             "attempts": state.attempts,
             "wall_time": state.wall_time,
             "last_min_jacobian": state.last_min_jacobian,
-            "ranks": comm.size,
             "sliding": ut is not None,
             "history": state.history,
             "case": self.case_dict,
         }
-        # json writes floats by repr: they read back bit for bit
-        write_json_atomic(target / META, meta, comm)
-
-        def prune() -> None:  # older complete checkpoints, and torn ones
-            for old in self.root.glob("step-*"):
-                if old != target:
-                    shutil.rmtree(old, ignore_errors=True)
-            _fsync_dir(self.root)
-
-        _on_rank0(comm, prune)
+        target = write_checkpoint(
+            self.root,
+            state.step,
+            self.comm,
+            keys=keys,
+            arrays=arrays,
+            meta=meta,
+            rank0={"frames": state.frames},
+        )
         self.written.append(state.step)
         return target
 
@@ -336,6 +456,66 @@ def _rank_data(checkpoint: Path, ranks: int, comm, want: dict[str, np.ndarray]):
     return data, False
 
 
+def read_arrays(
+    checkpoint: Path, meta: dict, comm, keys: dict[str, np.ndarray]
+) -> tuple[dict[str, np.ndarray], bool]:
+    """Every array of the checkpoint in this rank's order of ``keys`` (key set name ->
+    owned keys, as given to :func:`write_checkpoint`), and whether the partition is the
+    checkpoint's on every rank (then per-rank values, e.g. local sums, may be reused).
+    A missing or torn rank file, or a mesh entity the checkpoint lacks, is an
+    InputError on every rank. Collective."""
+    want = {f"keys:{k}": np.asarray(v, dtype=np.int64) for k, v in keys.items()}
+    layout = meta.get("layout", {})
+    error = None
+    try:
+        data, direct = _rank_data(checkpoint, int(meta["ranks"]), comm, want)
+    except (OSError, ValueError, KeyError) as e:
+        error = f"{checkpoint}: unreadable rank file ({e}): must be a complete checkpoint"
+        data, direct = {}, True
+    errors = [e for e in comm.allgather(error) if e]
+    if errors:
+        raise InputError("--restart", errors[0])
+    out: dict[str, np.ndarray] = {}
+    error = None
+    try:
+        for name, kset in layout.items():
+            if kset not in keys:
+                continue
+            if f"keys:{kset}" not in data or name not in data:
+                raise InputError(
+                    "--restart", f"{checkpoint}: no {name!r} in the rank files: must be complete"
+                )
+            if direct:
+                out[name] = data[name]
+            else:
+                out[name] = _take(want[f"keys:{kset}"], data[f"keys:{kset}"], data[name], name)
+    except InputError as e:
+        error = e
+    errors = [e for e in comm.allgather(error) if e]
+    if errors:
+        raise errors[0]
+    return out, bool(comm.allreduce(direct, op=_land()))
+
+
+def _land():
+    from mpi4py import MPI
+
+    return MPI.LAND
+
+
+def read_pickle(checkpoint: Path, name: str, comm, default=None):
+    """Rank 0's ``name.pkl`` of the checkpoint on every rank (``default`` if absent)."""
+
+    def work():
+        p = checkpoint / f"{name}.pkl"
+        if not p.is_file():
+            return default
+        with open(p, "rb") as fh:
+            return pickle.load(fh)
+
+    return _on_rank0(comm, work)
+
+
 def restore(run, checkpoint: Path, meta: dict, u_n, u_nm1) -> LoopState:
     """Put the checkpoint's state into ``run`` (medium history, system state) and the
     vectors ``u_n``, ``u_nm1``; return the loop state. Collective."""
@@ -347,61 +527,15 @@ def restore(run, checkpoint: Path, meta: dict, u_n, u_nm1) -> LoopState:
         raise InputError(
             "model.formulation", "differs from the checkpointed run's: must be the same"
         )
-    node_keys = _node_keys(sys_.Vs)
-    qkeys, qdofs = _qp_layout(medium)
-    want = {"node_keys": node_keys, "qp_keys": qkeys}
+    keys = {"node": node_keys(sys_.Vs), "qp": qp_keys(medium)}
     if sliding:
-        want["tow_node_keys"] = _node_keys(sys_.Vt)
-    error = None
-    try:
-        data, direct = _rank_data(checkpoint, int(meta["ranks"]), comm, want)
-    except (OSError, ValueError, KeyError) as e:
-        error = f"{checkpoint}: unreadable rank file ({e}): must be a complete checkpoint"
-        data, direct = {}, True
-    errors = [e for e in comm.allgather(error) if e]
-    if errors:
-        raise InputError("--restart", errors[0])
-
-    def get(name: str, keys_name: str) -> np.ndarray:
-        if direct:
-            return data[name]
-        return _take(want[keys_name], data[keys_name], data[name], name)
-
-    try:
-        arrays = {
-            "u_n": get("u_n", "node_keys"),
-            "u_nm1": get("u_nm1", "node_keys"),
-            "strain_n": get("strain_n", "qp_keys"),
-            "stress_n": get("stress_n", "qp_keys"),
-            "stage_n": get("stage_n", "qp_keys"),
-        }
-        if sliding:
-            arrays["t_n"] = get("t_n", "tow_node_keys")
-            arrays["t_nm1"] = get("t_nm1", "tow_node_keys")
-        error = None
-    except InputError as e:
-        error, arrays = e, {}
-    errors = [e for e in comm.allgather(error) if e]
-    if errors:
-        raise errors[0]
+        keys["tow_node"] = node_keys(sys_.Vt)
+    arrays, _same = read_arrays(checkpoint, meta, comm, keys)
     _set_vector(sys_, u_n, arrays["u_n"], arrays.get("t_n"))
     _set_vector(sys_, u_nm1, arrays["u_nm1"], arrays.get("t_nm1"))
-    for fn, name in ((medium.strain_n, "strain_n"), (medium.stress_n, "stress_n")):
-        fn.x.array.reshape(-1, 3)[qdofs] = arrays[name]
-        fn.x.scatter_forward()
-    medium.stage_n.x.array[qdofs] = arrays["stage_n"]
-    medium.stage_n.x.scatter_forward()
-    medium.reset_step_stage()  # the stage moduli from the restored stages
+    restore_medium(medium, arrays)
     sys_.store(u_n)
-
-    def frames() -> list:
-        p = checkpoint / "frames.pkl"
-        if not p.is_file():
-            return []
-        with open(p, "rb") as fh:
-            return pickle.load(fh)
-
-    fr = _on_rank0(comm, frames) if comm.rank == 0 else _on_rank0(comm, lambda: None)
+    frames = read_pickle(checkpoint, "frames", comm, default=[])
     return LoopState(
         step=int(meta["step"]),
         load=float(meta["load"]),
@@ -412,6 +546,6 @@ def restore(run, checkpoint: Path, meta: dict, u_n, u_nm1) -> LoopState:
         wall_time=float(meta["wall_time"]),
         last_min_jacobian=float(meta["last_min_jacobian"]),
         history=[dict(r) for r in meta["history"]],
-        frames=fr or [],
+        frames=frames or [],
         vectors=(u_n, u_nm1),
     )

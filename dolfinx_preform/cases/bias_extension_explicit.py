@@ -334,19 +334,25 @@ class ExplicitBiasExtension:
         now = stable_time_step(self.system, self.mass, self.densities, self.safety, current=True)
         return min(self.dt, now.dt)
 
-    def run(self, on_step=None, on_energy=None) -> ExplicitOutcome:
+    def run(self, on_step=None, on_energy=None, *, resume=None, checkpoint=None) -> ExplicitOutcome:
         """Integrate to the end of the ramp; ``on_step(row, is_output_level)`` is called
         after each history row, ``on_energy(record)`` at every check and row with the
         energies (``time`` s, ``elongation``, ``kinetic``, ``internal``,
         ``external_work``, ``damping`` lbf·in, ``kinetic_ratio``). Returns the outcome
-        (collective)."""
+        (collective).
+
+        ``checkpoint(self, state)`` is called after each row's ``on_step`` with the loop
+        state (:class:`~.explicit_restart.ExplicitLoopState`); ``resume`` is such a state
+        from :func:`~.explicit_restart.restore_explicit` (the integrator and the medium
+        already restored) to go on from."""
         integ = self.integrator
         T = self.ramp.duration
         levels = self.levels()
         milestones = set(self.case.loading.levels())
         times = [self.ramp.time_at(x) for x in levels]
         times[-1] = T
-        integ.start(0.0)
+        if resume is None:
+            integ.start(0.0)
         t0 = time.perf_counter()
         history: list[dict] = []
         trace: dict[str, list[float]] = {
@@ -358,6 +364,11 @@ class ExplicitBiasExtension:
         dt = self.dt
         min_dt = dt
         k_out = 0
+        if resume is not None:  # go on from a checkpoint (taken at a checked row)
+            history, trace = list(resume.history), resume.trace
+            max_ratio, max_balance = resume.max_ratio, resume.max_balance
+            dt, min_dt, k_out = resume.dt, resume.min_dt, resume.k_out
+            t0 -= resume.wall_time
         self._say(
             "explicit bias extension: dt %.4g s (stable %.4g s, %s), loading time %.4g s, "
             "%d steps or more, added mass %.3g",
@@ -441,6 +452,21 @@ class ExplicitBiasExtension:
                     if on_step is not None:
                         on_step(row, any(abs(row["elongation"] - x) < 1e-9 for x in milestones))
                     k_out += 1
+                    if checkpoint is not None:
+                        from .explicit_restart import ExplicitLoopState
+
+                        state = ExplicitLoopState(
+                            step=integ.steps,
+                            k_out=k_out,
+                            dt=dt,
+                            min_dt=min_dt,
+                            max_ratio=max_ratio,
+                            max_balance=max_balance,
+                            wall_time=row["wall_time"],
+                            history=history,
+                            trace=trace,
+                        )
+                        checkpoint(self, state)
         final = self.ramp(integ.t)[0]
         if status == "limit":
             self._restore(snap)

@@ -353,13 +353,10 @@ class Drape:
         with x.localForm() as xl:
             xl.array[: 3 * len(X)].reshape(-1, 3)[:, 2] = target * np.maximum(0.0, 1 - s / a)
 
-    def run(self, on_step=None, wall_budget: float | None = None) -> RunOutcome:
-        """Run the punch travel; ``on_step(row, fields_due, newton_result)`` after each
-        converged step. Returns the outcome (status completed | failed, or ``stopped``
-        when ``wall_budget`` seconds of load loop are spent)."""
-        case, sys_ = self.case, self.system
+    def _step_control(self) -> StepControl:
+        case = self.case
         ld = case.loading
-        ctl = StepControl(
+        return StepControl(
             end=ld.max_penetration,
             initial=ld.initial_step,
             min_step=ld.min_step,
@@ -369,6 +366,53 @@ class Drape:
             easy_iterations=case.solver.easy_iterations,
             milestones=list(ld.levels()),
         )
+
+    def prime_linear_solver(self):
+        """Factorise the matrix the first Newton iteration of a fresh run factorises.
+
+        MUMPS analyses the matrix once, at its first factorisation, and the analysis
+        (pivot order, scaling) depends on that matrix's values; the later factorisations
+        reuse it. A restarted run calls this before its state is restored, so that its
+        solves use the analysis of the uninterrupted run and its history matches that
+        run's to rounding (measured: 1e-14 relative on the displacements without it;
+        1e-10 on the tows' small strains). One Newton iteration from the first step's
+        predictor, with the initial state; nothing of it is kept. Collective.
+        """
+        sys_, ld = self.system, self.case.loading
+        ctl = self._step_control()
+        x = sys_.create_vector()
+        target = ctl.next_target()
+        snap = self.inertia.snapshot()
+        self.inertia.start_step((target - ctl.load) / ld.punch_speed)
+        self.contact.start_step(x.array_r)
+        self._predict(x, target, first=True)
+        sys_.apply_bc_values(x, target)
+        sys_.tow.start_step()
+        sys_.medium.reset_step_stage()
+        snes = self.newton.snes
+        rtol, atol, stol, max_it = snes.getTolerances()
+        snes.setTolerances(max_it=1)
+        try:
+            self.newton.solve(x)
+        finally:
+            snes.setTolerances(rtol=rtol, atol=atol, stol=stol, max_it=max_it)
+        self.inertia.restore(snap)
+        x.destroy()
+
+    def run(
+        self, on_step=None, wall_budget: float | None = None, *, resume=None, checkpoint=None
+    ) -> RunOutcome:
+        """Run the punch travel; ``on_step(row, fields_due, newton_result)`` after each
+        converged step. Returns the outcome (status completed | failed, or ``stopped``
+        when ``wall_budget`` seconds of load loop are spent).
+
+        ``checkpoint(run, state, u_n)`` is called after ``on_step`` with the loop state
+        (:class:`~.drape_restart.DrapeLoopState`) and the converged vector; ``resume`` is a
+        state from :func:`~.drape_restart.restore_drape` to go on from (the vector, the
+        medium's history and the inertia state already in place)."""
+        case, sys_ = self.case, self.system
+        ld = case.loading
+        ctl = self._step_control()
         x = sys_.create_vector()
         u_n = x.copy()
         t0 = time.perf_counter()
@@ -377,6 +421,13 @@ class Drape:
         work = diss = 0.0
         force_n = 0.0
         status, reason = "completed", f"reached penetration {ld.max_penetration:g} in"
+        if resume is not None:  # go on from a checkpoint
+            resume.vector.copy(u_n)
+            ctl.load, ctl.step = resume.load, resume.increment
+            step, total_its, attempts_total = resume.step, resume.newton_iterations, resume.attempts
+            history = list(resume.history)
+            work, diss, force_n = resume.punch_work, resume.dissipated_energy, resume.punch_force
+            t0 -= resume.wall_time
         inertia_n = self.inertia.snapshot()
         while not ctl.done:
             target = ctl.next_target()
@@ -438,6 +489,22 @@ class Drape:
             )  # fmt: skip
             if on_step is not None:
                 on_step(row, ctl.is_milestone(target), res)
+            if checkpoint is not None:
+                from .drape_restart import DrapeLoopState
+
+                state = DrapeLoopState(
+                    step=step,
+                    load=ctl.load,
+                    increment=ctl.step,
+                    newton_iterations=total_its,
+                    attempts=attempts_total,
+                    wall_time=row["wall_time"],
+                    punch_work=work,
+                    dissipated_energy=diss,
+                    punch_force=force_n,
+                    history=history,
+                )
+                checkpoint(self, state, u_n)
             spent = self.comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
             if wall_budget is not None and spent > wall_budget and not ctl.done:
                 status = "stopped"

@@ -60,7 +60,13 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
     import dolfinx.fem as fem
 
     from .drape import HISTORY_COLUMNS, Drape
+    from .drape_restart import DrapeCheckpointer
 
+    resume_from = None
+    if restart:  # a checkpoint of the same case, or one line and nothing written
+        from .restart import check_restart
+
+        resume_from = check_restart(out, case, comm)
     run_dir = prepare_run_directory(out, comm, restart=restart)
     try:
         t_setup = time.perf_counter()
@@ -69,16 +75,28 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
     except BaseException:
         discard_if_empty(run_dir, run_dir.created, comm)
         raise
+    resume = None
+    fields_dir = Path(run_dir) / "fields"
+    if resume_from is not None:
+        from .drape_restart import restore_drape
+        from .restart import reset_history
+
+        resume = restore_drape(run, *resume_from)
+        reset_history(run_dir, HISTORY_COLUMNS, resume.history, comm)
+        fields_dir = fields_dir / f"restart-step{resume.step:06d}"
     shear = fem.Function(run.angle.function_space, name="shear_angle")
-    frames: list[dict] = []
+    frames: list[dict] = list(resume.frames) if resume is not None else []
     out_cfg = case.output
     writer = None
     if out_cfg.fields:
         from ..post.fields import FieldWriter
 
         writer = FieldWriter(
-            comm, Path(run_dir) / "fields", [run.system.u], [run.angle, shear], out_cfg.field_format
+            comm, fields_dir, [run.system.u], [run.angle, shear], out_cfg.field_format
         )
+    checkpointer = DrapeCheckpointer(
+        run_dir, out_cfg.checkpoint_every, case_to_dict(case), comm, frames
+    )
     with HistoryWriter(Path(run_dir) / HISTORY_FILE, HISTORY_COLUMNS, comm) as history:
         if comm.rank == 0:
             (Path(run_dir) / "case.toml").write_text(case_to_toml(case))
@@ -100,7 +118,7 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
                 on_step(row, milestone, newton)
 
         try:
-            outcome = run.run(on_step=step_done)
+            outcome = run.run(on_step=step_done, resume=resume, checkpoint=checkpointer)
         finally:
             if writer is not None:
                 writer.close()
@@ -138,6 +156,7 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
             "trusses": run.preform.counts()["trusses"],
         },
         "mpi_ranks": comm.size,
+        "restarted_from_step": resume.step if resume is not None else None,
         "units": {**UNITS, "energy": "lbf·in", "penetration": "in"},
         "version": __version__,
         "parameters": case_to_dict(case),

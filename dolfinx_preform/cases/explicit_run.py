@@ -88,16 +88,43 @@ class ExplicitRun:
         self.explicit = explicit_case(case, comm)
         self.case_run = self.explicit.implicit
         self.outcome = None
+        self.resumed = None
 
-    def run(self, run_dir, on_step):
+    def resume(self, run_dir, resume_from):
+        """Go on from a checkpoint (``restart.check_restart``'s result) instead of t = 0:
+        restore it and reset ``history.csv`` and ``energy.csv`` to its rows (see
+        :mod:`.explicit_restart`). Returns the loop state. Collective."""
+        from .explicit_restart import energy_rows, restore_explicit
+        from .restart import reset_history
+
+        self.resumed = restore_explicit(self.explicit, *resume_from)
+        extra = {ENERGY_FILE: (ENERGY_COLUMNS, energy_rows(self.resumed.trace))}
+        reset_history(run_dir, HISTORY_COLUMNS, self.resumed.history, self.comm, extra=extra)
+        return self.resumed
+
+    def run(self, run_dir, on_step, *, frames=None):
         """Run into ``run_dir``; ``on_step(row, milestone, None)`` after each history row
-        (the runner's callback; no Newton result). Writes ``energy.csv``."""
+        (the runner's callback; no Newton result). Writes ``energy.csv`` and a restart
+        checkpoint every ``output.checkpoint_every`` rows (with ``frames``, the runner's
+        pictures so far)."""
+        from ..config import case_to_dict
+        from .explicit_restart import ExplicitCheckpointer
+
+        checkpointer = ExplicitCheckpointer(
+            run_dir,
+            self.case.output.checkpoint_every,
+            case_to_dict(self.case),
+            self.comm,
+            frames if frames is not None else [],
+        )
         with HistoryWriter(Path(run_dir) / ENERGY_FILE, ENERGY_COLUMNS, self.comm) as energy:
             self.outcome = self.explicit.run(
                 on_step=lambda row, milestone: on_step(
                     {k: row[k] for k in HISTORY_COLUMNS}, milestone, None
                 ),
                 on_energy=energy.append,
+                resume=self.resumed,
+                checkpoint=checkpointer,
             )
         return self.outcome
 

@@ -23,7 +23,7 @@ from ..checkpoint import LoopState, check_same_case, find_checkpoint, read_meta,
 from ..config import case_to_dict
 from ..results import HISTORY_FILE, SUMMARY_FILE, _cell, _csv_line, _fsync_dir, _on_rank0
 
-__all__ = ["check_restart", "resume_run"]
+__all__ = ["check_restart", "reset_history", "resume_run"]
 
 
 def check_restart(out, case, comm) -> tuple[Path, dict]:
@@ -53,22 +53,31 @@ def _rewrite_history(path: Path, columns, rows) -> None:
     _fsync_dir(path.parent)
 
 
-def resume_run(run, run_dir, resume_from: tuple[Path, dict], columns) -> LoopState:
-    """Restore the checkpoint into ``run``; reset history.csv to its rows. Collective."""
-    checkpoint, meta = resume_from
-    sys_ = run.system
-    u_n, u_nm1 = sys_.create_vector(), sys_.create_vector()
-    state = restore(run, checkpoint, meta, u_n, u_nm1)
-    for r in state.history:  # json null (a non-finite value) back to nan
+def reset_history(run_dir, columns, rows: list[dict], comm, extra: dict | None = None) -> None:
+    """Rewrite ``history.csv`` with the checkpoint's ``rows`` (json null back to nan, in
+    place) and remove the stopped run's ``summary.json``; ``extra``: other CSV files of
+    the run (file name -> (columns, rows)) rewritten the same way. Collective."""
+    for r in rows:  # json null (a non-finite value) back to nan
         for k, v in r.items():
             if v is None:
                 r[k] = math.nan
     rd = Path(run_dir)
 
     def work() -> None:
-        _rewrite_history(rd / HISTORY_FILE, columns, state.history)
+        _rewrite_history(rd / HISTORY_FILE, columns, rows)
+        for name, (cols, extra_rows) in (extra or {}).items():
+            _rewrite_history(rd / name, cols, extra_rows)
         (rd / SUMMARY_FILE).unlink(missing_ok=True)
         _fsync_dir(rd)
 
-    _on_rank0(run.comm, work)
+    _on_rank0(comm, work)
+
+
+def resume_run(run, run_dir, resume_from: tuple[Path, dict], columns) -> LoopState:
+    """Restore the checkpoint into ``run``; reset history.csv to its rows. Collective."""
+    checkpoint, meta = resume_from
+    sys_ = run.system
+    u_n, u_nm1 = sys_.create_vector(), sys_.create_vector()
+    state = restore(run, checkpoint, meta, u_n, u_nm1)
+    reset_history(run_dir, columns, state.history, run.comm)
     return state

@@ -25,7 +25,6 @@ from mpi4py import MPI
 
 from .. import __version__, compat, tags
 from ..config import case_to_dict, case_to_toml
-from ..exceptions import InputError
 from ..results import (
     HISTORY_FILE,
     SUMMARY_FILE,
@@ -134,13 +133,10 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
     from ..checkpoint import Checkpointer
     from .bias_extension import HISTORY_COLUMNS, BiasExtension
 
-    if restart and (case.case == "drape" or case.solver.method == "explicit"):
-        what = "the drape case" if case.case == "drape" else "solver.method = explicit"
-        raise InputError("--restart", f"not available for {what} yet: must be left out")
     if case.case == "drape":
         from .drape_runner import run_drape
 
-        return run_drape(case, out, comm, on_step=on_step)
+        return run_drape(case, out, comm, restart=restart, on_step=on_step)
     resume_from = None
     if restart:  # a checkpoint of the same case, or one line and nothing written
         from .restart import check_restart
@@ -163,7 +159,10 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
         raise
     resume = None
     fields_dir = Path(run_dir) / "fields"
-    if resume_from is not None:
+    if resume_from is not None and explicit is not None:
+        resume = explicit.resume(run_dir, resume_from)
+        fields_dir = fields_dir / f"restart-step{resume.step:06d}"
+    elif resume_from is not None:
         from .restart import resume_run
 
         resume = resume_run(run, run_dir, resume_from, HISTORY_COLUMNS)
@@ -206,7 +205,7 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
 
         try:
             if explicit is not None:
-                outcome = explicit.run(run_dir, step_done)
+                outcome = explicit.run(run_dir, step_done, frames=frames)
             else:
                 outcome = run.run(on_step=step_done, resume=resume, checkpoint=checkpoint)
         finally:

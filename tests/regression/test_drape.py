@@ -88,8 +88,9 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
         assert (Path(out) / name).is_file(), name
 
 
-def test_restart_is_refused_for_the_drape(shared_tmp):
-    """Checkpoints exist for the bias case only: --restart on a drape is a bad input."""
+def test_restart_of_a_drape_without_a_checkpoint_is_refused(shared_tmp):
+    """--restart into a directory with no drape checkpoint is a bad input (the restart
+    itself: ``test_restart_drape_explicit.py``)."""
     out = shared_tmp / "drape-restart"
     rc = main(["run", "drape", "--out", str(out), "--restart", "--quiet"])
     assert rc == 2

@@ -47,3 +47,89 @@ def test_the_first_changed_key_is_named():
             check_same_case(saved, now)
         assert info.value.field == field
         assert "must be the same case" in str(info.value)
+
+
+def test_the_medium_history_goes_through_its_own_snapshot(shared_tmp, comm):
+    """Every array of the medium's ``snapshot()`` is checkpointed, a history variable
+    added to it included, and comes back by key, ghost points too; from a checkpoint of
+    any number of ranks (here: written on ``comm``, read back on every rank alone)."""
+    import dataclasses
+
+    import dolfinx.fem as fem
+    import numpy as np
+    from mpi4py import MPI
+
+    from dolfinx_preform.cases.bias_extension import build_checkerboard
+    from dolfinx_preform.checkpoint import (
+        medium_arrays,
+        qp_keys,
+        read_arrays,
+        read_meta,
+        restore_medium,
+        write_checkpoint,
+    )
+    from dolfinx_preform.geometry import CheckerboardSpec
+    from dolfinx_preform.materials.transition_medium import MediumState, TransitionMedium
+
+    @dataclasses.dataclass(frozen=True)
+    class State:
+        strain: np.ndarray
+        stress: np.ndarray
+        stage: np.ndarray
+        extra: np.ndarray  # a history variable the law may gain
+
+    class Medium(TransitionMedium):
+        def __init__(self, mesh):
+            super().__init__(mesh)
+            self.extra = fem.Function(self.Q)
+
+        def snapshot(self):
+            s = super().snapshot()
+            return State(s.strain, s.stress, s.stage, self.extra.x.array.copy())
+
+        def restore(self, state):
+            super().restore(MediumState(state.strain, state.stress, state.stage))
+            self.extra.x.array[:] = state.extra
+
+    def value(mesh, Q, bs):  # a function of the input cell and point: partition-free
+        n = mesh.topology.index_map(2).size_local + mesh.topology.index_map(2).num_ghosts
+        dofs = Q.dofmap.list[:n]
+        orig = np.asarray(mesh.topology.original_cell_index[:n], float)
+        out = np.zeros((Q.dofmap.index_map.size_local + Q.dofmap.index_map.num_ghosts, bs))
+        for c in range(bs):
+            out[dofs, c] = orig[:, None] * 10 + np.arange(dofs.shape[1]) + 0.125 * c
+        return out.ravel()
+
+    def expected(m):
+        return {
+            "strain": value(m.mesh, m.Q, 3),
+            "stress": 2 * value(m.mesh, m.Q, 3),
+            "stage": np.ones_like(value(m.mesh, m.Q, 1)),
+            "extra": -value(m.mesh, m.Q, 1),
+        }
+
+    spec = CheckerboardSpec(4.0, 2.0, 0.5, 45.0)
+    medium = Medium(build_checkerboard(spec, comm).membrane)
+    medium.restore(State(**expected(medium)))
+    arrays = medium_arrays(medium)
+    assert sorted(arrays) == ["medium.extra", "medium.stage", "medium.strain", "medium.stress"]
+    write_checkpoint(
+        shared_tmp,
+        1,
+        comm,
+        keys={"qp": qp_keys(medium)},
+        arrays={k: ("qp", v) for k, v in arrays.items()},
+        meta={},
+    )
+    ck = shared_tmp / "step-000001"
+    for c in (comm, MPI.COMM_SELF):
+        if c is MPI.COMM_SELF and comm.rank != 0:
+            continue
+        fresh = Medium(build_checkerboard(spec, c).membrane)
+        got, same = read_arrays(ck, read_meta(ck, c), c, {"qp": qp_keys(fresh)})
+        assert same == (c.size == comm.size)
+        restore_medium(fresh, got)
+        state = fresh.snapshot()
+        for name, want in expected(fresh).items():  # owned and ghost points
+            np.testing.assert_array_equal(getattr(state, name), want, err_msg=name)
+    comm.barrier()

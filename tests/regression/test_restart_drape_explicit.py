@@ -1,0 +1,298 @@
+"""``preform run --restart`` for the drape and for explicit runs: a stopped run goes on
+from its last checkpoint to the uninterrupted run's history.
+
+The drape is the reduced one of ``test_drape.py`` (cell 1/2 in, 256 + 256 elements, the
+punch to 0.2 in: 10 steps), a checkpoint every 2 steps, stopped after step 5 (row 5 is
+past the last checkpoint, at step 4, and is computed again). The explicit run is the
+4 × 2 in bias specimen of ``test_cli_explicit.py`` (cell 1/2 in, to 2 %: 2390 time steps,
+4 history rows, selective mass), a checkpoint at every row, stopped at row 3.
+
+Serially the restarted histories equal the uninterrupted ones bit for bit. Under
+``mpiexec -n 2`` the drape is compared to 1e-10 relative with an absolute floor of 1e-9
+times the column's largest value: two uninterrupted two-rank drapes already differ that
+much (MUMPS on two ranks is not bitwise reproducible; measured in rows before any
+restart: 3.4e-10 relative, 1.1e-16 absolute on the tows' largest strain of 3.3e-7, and
+4.5e-11 relative on the punch force), far below the Newton tolerance solver.atol = 1e-8
+lbf. The explicit run has no linear solve of that kind (measured: bit for bit at two ranks
+too; compared to 1e-10 relative).
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from dolfinx_preform.cases.runner import run_case
+from dolfinx_preform.checkpoint import CHECKPOINT_DIR
+from dolfinx_preform.cli import main
+from dolfinx_preform.config import load_case
+from dolfinx_preform.results import read_history
+
+from ..conftest import serial_only
+
+DRAPE = [
+    "mesh.cell=0.5",
+    "loading.max_penetration=0.2",
+    "loading.output_levels=[0.1]",
+    "output.checkpoint_every=2",
+    "output.plots=false",
+]
+EXPLICIT = [
+    "mesh.length=4",
+    "mesh.width=2",
+    "mesh.cell=1/2",
+    "loading.max_elongation=0.02",
+    "solver.method=explicit",
+    "output.checkpoint_every=1",
+    "output.plots=false",
+]
+
+
+class Stop(Exception):
+    """Stands for a run killed after a converged step."""
+
+
+def _stop_at(test):
+    def on_step(row, milestone, newton):
+        if test(row):
+            raise Stop
+
+    return on_step
+
+
+def _args(sets):
+    return [a for s in sets for a in ("--set", s)]
+
+
+def _compare(full, restarted, comm, *, floor=0.0):
+    assert list(full) == list(restarted)
+    first = next(iter(full))
+    assert len(full[first]) == len(restarted[first]) > 0
+    for col in full:
+        if col == "wall_time":  # seconds: not reproducible
+            continue
+        a, b = np.asarray(full[col]), np.asarray(restarted[col])
+        if comm.size == 1:
+            np.testing.assert_array_equal(b, a, err_msg=col)
+        else:
+            atol = floor * float(np.abs(a[np.isfinite(a)]).max(initial=0.0))
+            np.testing.assert_allclose(b, a, rtol=1e-10, atol=atol, err_msg=col)
+
+
+def _one_line_exit_2(argv, capsys, comm, field):
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2
+    if comm.rank == 0:
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, err
+        assert lines[0].startswith(f"preform: error: {field}: "), lines[0]
+        return lines[0]
+    return ""
+
+
+def _files(path):
+    return {p.name: p.read_bytes() for p in path.iterdir() if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def drape_runs(tmp_path_factory):
+    """The reduced drape uninterrupted, and stopped after step 5 (checkpoint at 4)."""
+    comm = MPI.COMM_WORLD
+    root = tmp_path_factory.mktemp("drape") if comm.rank == 0 else None
+    root = comm.bcast(root, root=0)
+    case = load_case("drape", overrides=DRAPE)
+    full, full_dir = run_case(case, root / "full", comm)
+    with pytest.raises(Stop):
+        run_case(case, root / "stopped", comm, on_step=_stop_at(lambda r: r["step"] == 5))
+    comm.barrier()
+    return case, full, full_dir, root / "stopped"
+
+
+def test_drape_restart_reproduces_the_uninterrupted_history(drape_runs, capsys, comm):
+    _case, full, full_dir, stopped = drape_runs
+    assert full.status == "completed" and full.steps == 10
+    assert not (stopped / "summary.json").exists()
+    assert len(read_history(stopped / "history.csv")["step"]) == 5
+    ck = sorted((stopped / CHECKPOINT_DIR).iterdir())
+    assert [p.name for p in ck] == ["step-000004"]  # older checkpoints are removed
+    rc = main(["run", "drape", "--out", str(stopped), *_args(DRAPE), "--restart", "--quiet"])
+    capsys.readouterr()
+    assert rc == 0
+    comm.barrier()
+    _compare(
+        read_history(full_dir / "history.csv"),
+        read_history(stopped / "history.csv"),
+        comm,
+        floor=1e-9,  # two-rank MUMPS: see the module docstring
+    )
+    summary = json.loads((stopped / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["restarted_from_step"] == 4
+    assert summary["steps"] == full.steps
+    assert summary["newton_iterations"] == full.newton_iterations
+    assert summary["attempts"] == full.attempts
+    assert (stopped / "fields" / "restart-step000004" / "displacement.bp").is_dir()
+
+
+@serial_only()
+def test_drape_killed_with_kill_9_then_restarted(drape_runs, tmp_path, capsys):
+    """``kill -9`` mid-run (after five rows, maybe while a checkpoint is being written),
+    then ``preform run drape --restart``: the uninterrupted history, bit for bit."""
+    _case, _full, full_dir, _stopped = drape_runs
+    exe = Path(sys.executable).with_name("preform")
+    out = tmp_path / "killed"
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PMI_", "HYDRA_"))}
+    cmd = [str(exe), "run", "drape", "--out", str(out), *_args(DRAPE), "--quiet"]
+    child = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    history = out / "history.csv"
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline and child.poll() is None:
+            if history.exists() and history.read_bytes().count(b"\n") >= 6:  # header + 5
+                break
+            time.sleep(0.01)
+        assert child.poll() is None, "the run ended before it could be killed"
+        os.kill(child.pid, signal.SIGKILL)
+    finally:
+        child.wait()
+    assert not (out / "summary.json").exists()
+    r = subprocess.run([*cmd, "--restart"], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    _compare(read_history(full_dir / "history.csv"), read_history(history), MPI.COMM_SELF)
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size == 1, reason="needs a checkpoint of several ranks")
+def test_a_two_rank_drape_checkpoint_restarts_on_one(drape_runs, comm):
+    """The drape's values are keyed by input node and cell numbers, not the partition."""
+    from dolfinx_preform.cases.drape import Drape
+    from dolfinx_preform.cases.drape_restart import restore_drape
+    from dolfinx_preform.checkpoint import find_checkpoint, read_meta
+
+    case, full, _full_dir, stopped = drape_runs
+    if comm.rank == 0:
+        self_comm = MPI.COMM_SELF
+        ck = find_checkpoint(stopped, self_comm)
+        meta = read_meta(ck, self_comm)
+        assert meta["ranks"] == comm.size
+        run = Drape(case, self_comm)
+        out = run.run(resume=restore_drape(run, ck, meta))
+        assert out.status == "completed" and out.steps == full.steps
+        for col in ("penetration", "punch_force", "pole_half_angle", "max_tow_strain"):
+            a = np.array([r[col] for r in full.history])
+            b = np.array([r[col] for r in out.history])
+            # serial against two ranks: the project's 1e-8 relative
+            np.testing.assert_allclose(b, a, rtol=1e-8, atol=1e-15, err_msg=col)
+    comm.barrier()
+
+
+def test_drape_restart_bad_inputs(drape_runs, shared_tmp, capsys, comm):
+    """No checkpoint, or another case than the checkpoint's: one line, exit 2, nothing
+    touched."""
+    stopped = drape_runs[3]
+    missing = shared_tmp / "missing"
+    line = _one_line_exit_2(
+        ["run", "drape", "--out", str(missing), "--restart"], capsys, comm, "--restart"
+    )
+    comm.barrier()
+    assert not missing.exists()
+    if comm.rank == 0:
+        assert "not a run directory" in line
+    before = _files(stopped)
+    for change, field in [
+        ("mesh.cell=0.25", "mesh.cell"),
+        ("loading.max_penetration=0.3", "loading.max_penetration"),
+        ("tools.friction=0.2", "tools.friction"),
+    ]:
+        line = _one_line_exit_2(
+            ["run", "drape", "--out", str(stopped), *_args([*DRAPE, change]), "--restart"],
+            capsys,
+            comm,
+            field,
+        )
+        if comm.rank == 0:
+            assert "must be the same case as the run being restarted" in line
+        comm.barrier()
+        assert _files(stopped) == before
+    # a drape's checkpoint is not a bias-extension run's
+    _one_line_exit_2(
+        ["run", "bias-extension", "--out", str(stopped), "--restart"], capsys, comm, "case"
+    )
+    comm.barrier()
+    assert _files(stopped) == before
+
+
+def test_explicit_restart_reproduces_the_uninterrupted_history(shared_tmp, capsys, comm):
+    case = load_case("bias-extension", overrides=EXPLICIT)
+    full, full_dir = run_case(case, shared_tmp / "full", comm)
+    assert full.status == "completed" and len(full.history) == 4
+    stopped = shared_tmp / "stopped"
+    with pytest.raises(Stop):  # at the third row, before its checkpoint
+        run_case(case, stopped, comm, on_step=_stop_at(lambda r: r["elongation"] > 0.012))
+    comm.barrier()
+    assert len(read_history(stopped / "history.csv")["step"]) == 3
+    (ck,) = (stopped / CHECKPOINT_DIR).iterdir()
+    second_row_step = int(full.history[1]["step"])
+    assert ck.name == f"step-{second_row_step:06d}"
+    rc = main(
+        ["run", "bias-extension", "--out", str(stopped), *_args(EXPLICIT), "--restart", "--quiet"]
+    )
+    capsys.readouterr()
+    assert rc == 0
+    comm.barrier()
+    for name in ("history.csv", "energy.csv"):
+        _compare(read_history(full_dir / name), read_history(stopped / name), comm)
+    summary = json.loads((stopped / "summary.json").read_text())
+    ref = json.loads((full_dir / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    assert summary["restarted_from_step"] == second_row_step
+    x, y = summary["explicit"], ref["explicit"]
+    assert x["time_steps"] == y["time_steps"]
+    for key in ("max_kinetic_ratio",):
+        assert x["quasi_static"][key] == pytest.approx(y["quasi_static"][key], rel=1e-10)
+    assert x["selective_lag"] == pytest.approx(y["selective_lag"], rel=1e-10)
+    for key, value in y["energies"].items():
+        assert x["energies"][key] == pytest.approx(value, rel=1e-10, abs=1e-14), key
+
+    # another case than the checkpoint's is a bad input, and nothing is touched
+    before = _files(stopped)
+    for change, field in [
+        ("solver.method=implicit", "solver.method"),
+        ("explicit.damping=1", "explicit.damping"),
+    ]:
+        argv = ["run", "bias-extension", "--out", str(stopped), *_args([*EXPLICIT, change])]
+        line = _one_line_exit_2(
+            [*argv, "--restart"],
+            capsys,
+            comm,
+            field,
+        )
+        if comm.rank == 0:
+            assert "must be the same case as the run being restarted" in line
+        comm.barrier()
+        assert _files(stopped) == before
+
+    if comm.size > 1:  # a checkpoint of two ranks restarts on one
+        from dolfinx_preform.cases.explicit_restart import restore_explicit
+        from dolfinx_preform.cases.explicit_run import explicit_case
+        from dolfinx_preform.checkpoint import find_checkpoint, read_meta
+
+        if comm.rank == 0:
+            self_comm = MPI.COMM_SELF
+            ck = find_checkpoint(stopped, self_comm)
+            meta = read_meta(ck, self_comm)
+            assert meta["ranks"] == comm.size
+            sim = explicit_case(case, self_comm)
+            out = sim.run(resume=restore_explicit(sim, ck, meta))
+            assert out.status == "completed" and out.steps == full.steps
+            for col in ("elongation", "force", "center_half_angle", "kinetic_energy"):
+                a = np.array([r[col] for r in full.history])
+                b = np.array([r[col] for r in out.history])
+                np.testing.assert_allclose(b, a, rtol=1e-8, atol=1e-15, err_msg=col)
+        comm.barrier()
