@@ -46,6 +46,10 @@ def main():
                 {"model.formulation": "sliding", "model.k_slide": ks, "model.k_normal": kn},
             )
         )
+    # numerical parameters of the sliding default (the penalty halved above; these two)
+    slide = {"model.formulation": "sliding"}
+    variants.append(("sliding, max_step 0.01", {**slide, "loading.max_step": 0.01}))
+    variants.append(("sliding, min_qp_jacobian 0.05", {**slide, "solver.min_qp_jacobian": 0.05}))
     rows = []
     for name, sets in variants:
         overrides = [f"mesh.cell={h!r}", f"loading.max_elongation={args.to}"]
@@ -81,12 +85,45 @@ def main():
                 f"{out.newton_iterations:4d} its {wall:6.1f} s  {vals}",
                 flush=True,
             )
+    spread = numerical_spread(rows, f"sliding k_s={ks0:.3g} k_n={1000 * ks0:.4g}")
     if comm.rank == 0:
+        for lev, d in spread.items():
+            print(
+                f"numerical parameters at {lev}: force within {100 * d['force_rel']:.2f} %, "
+                f"angle within {d['angle_deg']:.3f} deg (of {d['variants']})",
+                flush=True,
+            )
         out_dir = Path(__file__).parent / "results"
         out_dir.mkdir(exist_ok=True)
         (out_dir / "bias_extension_sliding.json").write_text(
-            json.dumps({"cell": h, "to": args.to, "rows": rows}, indent=1)
+            json.dumps(
+                {"cell": h, "to": args.to, "rows": rows, "numerical_spread": spread}, indent=1
+            )
         )
+
+
+def numerical_spread(rows, default: str) -> dict:
+    """Largest change of force (relative) and centre angle (deg) at each level against the
+    default sliding run, over the runs that differ from it only in a numerical parameter
+    (k_normal halved, max_step, min_qp_jacobian) and got that far."""
+    by = {r["variant"]: r for r in rows}
+    base = by[default]["at"]
+    ks0 = DEFAULT_K_SLIDE
+    numerical = [
+        f"sliding k_s={ks0:.3g} k_n={500 * ks0:.4g}",
+        "sliding, max_step 0.01",
+        "sliding, min_qp_jacobian 0.05",
+    ]
+    spread = {}
+    for lev, b in base.items():
+        got = [(n, by[n]["at"][lev]) for n in numerical if n in by and lev in by[n]["at"]]
+        if got:
+            spread[lev] = {
+                "force_rel": max(abs(v["force"] / b["force"] - 1.0) for _, v in got),
+                "angle_deg": max(abs(v["angle"] - b["angle"]) for _, v in got),
+                "variants": [n for n, _ in got],
+            }
+    return spread
 
 
 if __name__ == "__main__":

@@ -174,7 +174,12 @@ class BiasExtension:
         mesh = pm.membrane
         D0 = fem.functionspace(mesh, ("DG", 0))
         self.angle = fem.Function(D0, name="fiber_angle")
-        self._fiber_angle = lambda: fiber_angle_field(pm, self.system.u, out=self.angle)
+        if self.sliding:  # the angle between the tows, not between the quad's diagonals
+            self._fiber_angle = lambda: fiber_angle_field(
+                pm, self.system.tows_on_membrane(), out=self.angle
+            )
+        else:
+            self._fiber_angle = lambda: fiber_angle_field(pm, self.system.u, out=self.angle)
         # the central region: crossings whose reference centroid is within c of the centre
         X = mesh.geometry.x[compat.geometry_dofmap(mesh)].mean(axis=1)
         c = max(0.5, 1.5 * self.spec.hx, 1.5 * self.spec.hy)

@@ -262,6 +262,17 @@ class SlidingSystem:
         n = self.preform.tows.topology.index_map(1).size_local
         return self._slide_fn.x.array[:n]
 
+    def tows_on_membrane(self) -> fem.Function:
+        """The tows' displacement carried to the membrane nodes they started on (Pᵀ u_t;
+        in): the crossing quads' diagonals move with the tow segments, so the membrane's
+        fiber-angle field evaluated with it gives the angle between the tows themselves
+        (the two corner nodes on no tow get 0; no crossing quad uses them)."""
+        if not hasattr(self, "_u_tm"):
+            self._u_tm = fem.Function(self.Vs, name="tow_displacement_on_membrane")
+        self.P.multTranspose(self.u_t.x.petsc_vec, self._u_tm.x.petsc_vec)
+        self._u_tm.x.scatter_forward()
+        return self._u_tm
+
     def reaction(self, rows_local: np.ndarray) -> float:
         x = self.create_vector()
         x.array[:] = 0.0

@@ -38,7 +38,8 @@ def test_sliding_run_before_jamming_agrees_with_the_thesis_model(comm):
     model stops at 19.3 %); half the penalty changes force by up to 4.8 % and the angle by
     up to 0.56°, twice the penalty makes Newton fail at 22.6 %. Experimental."""
     sets = {"loading.max_elongation": 0.15}
-    sliding = BiasExtension(_case(**sets), comm).run()
+    run = BiasExtension(_case(**sets), comm)
+    sliding = run.run()
     thesis = BiasExtension(_case(**sets, **{"model.formulation": "thesis"}), comm).run()
     assert sliding.status == "completed", sliding.reason
     assert all(r["min_jacobian"] > 0 for r in sliding.history)
@@ -46,3 +47,9 @@ def test_sliding_run_before_jamming_agrees_with_the_thesis_model(comm):
     a_t = {round(r["elongation"], 6): r["center_half_angle"] for r in thesis.history}
     assert abs(a_s[0.1] - a_t[0.1]) < 1.0
     assert sliding.history[-1]["max_sliding"] > 0.0
+    # the fiber-angle field (taken from the tows, not the quads' diagonals) agrees with
+    # the history's centre angle (mean tow directions in the same central region)
+    run._fiber_angle()
+    vals = run.angle.x.array[run._central]
+    field_half = 0.5 * comm.allreduce(float(vals.sum())) / comm.allreduce(len(vals))
+    assert abs(field_half - sliding.history[-1]["center_half_angle"]) < 0.25
