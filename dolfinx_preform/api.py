@@ -139,7 +139,9 @@ def run(case, out: str | os.PathLike, comm=None, *, restart: bool = False, progr
         comm = MPI.COMM_WORLD
     runner = run_function(case)
     with Progress(progress_wanted(not progress, comm)) as bar:
-        on_step = bar.run_task(case.case, case.loading.max_elongation)
+        loading = case.loading  # the drape's load is the punch travel (in)
+        end = getattr(loading, "max_elongation", None) or loading.max_penetration
+        on_step = bar.run_task(case.case, end)
         _, run_dir = runner(case, out, comm, restart=restart, on_step=on_step)
     comm.barrier()
     return Run(run_dir)
