@@ -70,8 +70,11 @@ print(f"versions=\"DOLFINx {dolfinx.__version__}, petsc4py {petsc4py.__version__
     # MPI communicator ids; see scripts/setup.sh)
     mpi_rc=0
     : >/tmp/mpi.log
-    for batch in "tests/regression" "tests/unit/test_[ab]*.py" "tests/unit/test_c*.py" \
-      "tests/unit/test_[d-m]*.py" "tests/unit/test_[n-r]*.py" "tests/unit/test_[s-z]*.py"; do
+    # PREFORM_DEBIAN_MPI_BATCHES (";"-separated) chooses the batches; CI runs the
+    # end-to-end cases (tests/regression) only, to stay near its 20 min
+    batches="${PREFORM_DEBIAN_MPI_BATCHES:-tests/regression;tests/unit/test_[ab]*.py;tests/unit/test_c*.py;tests/unit/test_[d-m]*.py;tests/unit/test_[n-r]*.py;tests/unit/test_[s-z]*.py}"
+    IFS=';' read -r -a batch_list <<<"$batches"
+    for batch in "${batch_list[@]}"; do
       # shellcheck disable=SC2086  # the glob expands here, to a list of test files
       mpiexec -n "$PREFORM_DEBIAN_NP" python scripts/pytest_mpi.py -q -m "not slow" \
         --color=no $batch 2>&1 | tee -a /tmp/mpi.log
@@ -80,7 +83,7 @@ print(f"versions=\"DOLFINx {dolfinx.__version__}, petsc4py {petsc4py.__version__
     done
     echo "mpi_rc=$mpi_rc mpi_s=$((SECONDS - t))" >>/tmp/stage.env
     grep -Eo '[0-9]+ (passed|failed|skipped)' /tmp/mpi.log \
-      | awk '{n[$2] += $1} END {printf "mpi_summary=\"%d passed, %d failed, %d skipped in 6 batches\"\n", n["passed"], n["failed"], n["skipped"]}' >>/tmp/stage.env
+      | awk '{n[$2] += $1} END {printf "mpi_summary=\"%d passed, %d failed, %d skipped in %d batch(es)\"\n", n["passed"], n["failed"], n["skipped"], nb}' nb="${#batch_list[@]}" >>/tmp/stage.env
   fi
   cp /tmp/stage.env /opt/src/.stage.env
   exit 0
@@ -139,7 +142,7 @@ fi
 
 # --- install and test in the root, in a private mount namespace ---------------------------
 in_namespace() {
-  local root="$1" np="$2"
+  local root="$1" np="$2" batches="$3"
   mounted=()  # global: the EXIT trap runs after this function has returned
   cleanup() {
     local i n=0
@@ -160,12 +163,13 @@ in_namespace() {
     HOME=/root LANG=C.UTF-8 TMPDIR=/tmp MPLBACKEND=Agg \
     OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_btl=self,sm \
     PRTE_MCA_rmaps_default_mapping_policy=:oversubscribe \
-    PREFORM_DEBIAN_NP="$np" /bin/bash /opt/src/scripts/ci_debian.sh --in-root
+    PREFORM_DEBIAN_NP="$np" ${batches:+PREFORM_DEBIAN_MPI_BATCHES="$batches"} \
+    /bin/bash /opt/src/scripts/ci_debian.sh --in-root
 }
 
 rm -f "$ROOT/opt/src/.stage.env"
 unshare --mount --propagation private \
-  bash -c "$(declare -f in_namespace); in_namespace '$ROOT' '$NP'"
+  bash -c "$(declare -f in_namespace); in_namespace '$ROOT' '$NP' '${PREFORM_DEBIAN_MPI_BATCHES:-}'"
 rc=$?
 if [ -f "$ROOT/opt/src/.ci-debian-run.sh" ]; then
   say "--run: exit $rc"

@@ -90,6 +90,13 @@ class _CellFields:
             f.x.scatter_forward()
 
 
+def _cell_stage(run) -> np.ndarray:
+    """The highest converged stage (1, 2, 3) at each local cell's quadrature points."""
+    mesh = run.preform.membrane
+    nc = mesh.topology.index_map(2).size_local + mesh.topology.index_map(2).num_ghosts
+    return run.system.medium.stage_n.x.array.reshape(nc, -1).max(axis=1)
+
+
 def _gather_frame(run, values) -> dict | None:
     """Deformed cell corners and one value per cell, on rank 0 (for pictures)."""
     from ..post.measures import cell_node_positions
@@ -197,8 +204,10 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
                     writer.write(row["elongation"])
             if milestone and out_cfg.plots:
                 frame = _gather_frame(run, run.angle.x.array * 0.5)
+                stages = _gather_frame(run, _cell_stage(run))
                 if frame is not None:
                     frame["elongation"] = row["elongation"]
+                    frame["stage"] = stages["values"]
                     frames.append(frame)
             if on_step is not None:
                 on_step(row, milestone, newton)
@@ -286,3 +295,19 @@ def _plots(run, outcome, frames, run_dir: Path):
             label="half fiber angle (deg)",
             title=title,
         )
+        if all("stage" in f for f in frames):  # frames of a restarted run's first part too
+            plot_deformed_series(
+                [
+                    {"nodes_xy": f["nodes_xy"], "values": f["stage"], "elongation": f["elongation"]}
+                    for f in frames
+                ],
+                run_dir / "stages.png",
+                quads=f0["quads"],
+                tows=f0["tows"],
+                tow_family=f0["tow_family"],
+                label="transition-medium stage (1 friction, 2 jamming, 3 sliding)",
+                title=title,
+                cmap="plasma",
+                vmin=1.0,
+                vmax=3.0,
+            )

@@ -67,7 +67,7 @@ def test_run_directory(reduced_run):
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["status"] == "limit" and summary["steps"] == outcome.steps
     assert summary["units"]["force"] == "lbf"
-    for png in ("force.png", "center_angle.png", "deformed.png"):
+    for png in ("force.png", "center_angle.png", "deformed.png", "stages.png"):
         assert (run_dir / png).read_bytes()[:4] == b"\x89PNG"
     assert (run_dir / "fields" / "displacement.bp").is_dir()
     assert (run_dir / "fields" / "cells.bp").is_dir()
