@@ -16,10 +16,10 @@ the same as JSON (:func:`read_reference` returns it).
 The references run the thesis formulation (``model.formulation = "thesis"``) to its
 kinematic limit: requested to 30 %, it stops where a quad turns non-convex, at 24.7 % on
 the cell-2/3 specimen and 21.2 % on cell 1/3 (the thesis mesh, cell 1/6, stops at
-19.7 %; the sliding formulation, which goes further, has no explicit mass yet). The
-implicit run of the same case stops within 0.1 % of elongation of it (24.7 %, 21.3 %);
-the comparison is over the common range, and the implicit run uses load steps of at most
-0.5 % (:data:`IMPLICIT_STEPS`).
+19.3 %; the sliding formulation, which goes further, has no explicit mass yet). The
+implicit run of the same case stops within 0.1 % of elongation of it; the comparison is
+over the common range, and the implicit run uses its default load steps
+(:data:`IMPLICIT_STEPS`).
 
 The explicit settings (loading time twice the quasi-static estimate, selective tow mass at
 half the default target step) come from the convergence study
@@ -73,12 +73,13 @@ REFERENCE_DIR = Path(__file__).resolve().parents[1] / "tests" / "reference"
 FORCE_TOLERANCE = 0.03
 ANGLE_TOLERANCE = 0.5
 
-#: Load steps of the implicit run compared with a reference. Past jamming the implicit
-#: force and angle carry a load-step error: at cell 1/3 with the default
-#: ``loading.max_step = 0.02`` the centre angle is 0.62° off the reference at 20 %
-#: (force 2.3 %), with 0.01 0.60° (1.3 %), with 0.005 0.08° (0.57 %), so the implicit
-#: run converges to the reference as its steps shrink; the tests use 0.005.
-IMPLICIT_STEPS = {"loading.max_step": 0.005}
+#: Load-step overrides of the implicit run compared with a reference: none, the defaults
+#: (``loading.max_step = 0.02``). With ``solver.stage_rule = "path"`` the steps carry no
+#: stage-switch error: measured against the references 0.41 % / 0.02° (cell 2/3) and
+#: 0.32 % / 0.01° (cell 1/3); 0.07 % and 0.19 % in force with steps of 0.005. The former "step"
+#: rule needed 0.005 steps: at the default steps it was 1.6 % / 0.36° and 2.3 % / 0.62°
+#: off, a first-order load-step error past jamming.
+IMPLICIT_STEPS: dict[str, object] = {}
 
 #: The command that regenerates the files (written into their headers).
 COMMAND = "python -m dolfinx_preform.references"
@@ -131,14 +132,14 @@ REFERENCES: dict[str, ReferenceCase] = {
             "bias_extension_cell_2_3",
             "bias extension 16 x 8 in, cell 2/3 in (288 shells + 288 trusses), thesis "
             "formulation, to its kinematic limit",
-            {"mesh.cell": "2/3", "loading.max_elongation": 0.30},
+            {"mesh.cell": "2/3", "loading.max_elongation": 0.30, "solver.stage_rule": "path"},
             _settings(3.0, 1.05e-4),
         ),
         ReferenceCase(
             "bias_extension_cell_1_3",
             "bias extension 16 x 8 in, cell 1/3 in (1152 shells + 1152 trusses), thesis "
             "formulation, to its kinematic limit",
-            {"mesh.cell": "1/3", "loading.max_elongation": 0.30},
+            {"mesh.cell": "1/3", "loading.max_elongation": 0.30, "solver.stage_rule": "path"},
             _settings(4.243, 7.4e-5),
         ),
     )

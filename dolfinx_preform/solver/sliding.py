@@ -17,9 +17,10 @@ distance the membrane has slid along the tow since the start.
 k_s is a model parameter (the inter-tow sliding resistance per unit tow length, to be
 calibrated like the medium's moduli; it must not depend on the mesh), default
 ``DEFAULT_K_SLIDE`` = 1.44 lbf/in², the transition medium's shear stiffness G·t over a
-gap of 2/3 in. k_n is a penalty, default 1000·k_s; the run reports its effect on the
-answer (benchmarks/bias_extension_sliding.py). The variant is experimental: Newton fails
-earlier with much stiffer penalties.
+gap of 2/3 in. k_n is a penalty, default 1000·k_s: on the thesis mesh halving it changes
+force by at most 1.75 % and the centre angle by 0.1° to 30 % (so the default is about
+that far from the rigid-tie limit, to first order); doubling it makes Newton fail at
+21 % (benchmarks/bias_extension_sliding.py).
 
 Unknowns per rank: [membrane dofs owned | tow dofs owned]. Residual and Jacobian:
 

@@ -8,10 +8,11 @@ compared over the common range: force within 3 % (relative L2), centre half angl
 0.5° (the issue's tolerances). They are meaningful because the explicit result's own error
 is far below them: a different step, loading time or mass model changes it by at most
 0.43 % and 0.05° (``benchmarks/explicit_convergence.py``, results in
-``benchmarks/results/explicit_convergence.json``). Measured here: 0.25 % and 0.07° at cell
-2/3, 0.57 % and 0.08° at cell 1/3, with the implicit load steps at most 0.5 %; with the
-default 2 % steps the angle at cell 1/3 is 0.62° off (the implicit load-step error past
-jamming). Serially and under ``mpiexec -n 2``.
+``benchmarks/results/explicit_convergence.json``). The implicit run uses its default
+load steps (2 %): with the medium's stages integrated along each step
+(``solver.stage_rule = "path"``) it is measured 0.41 % and 0.02° off at cell 2/3, 0.32 %
+and 0.01° at cell 1/3 (the former "step" rule was 1.6 % / 0.36° and 2.3 % / 0.62° off at
+these steps). Serially and under ``mpiexec -n 2``.
 """
 
 import pytest
@@ -33,8 +34,7 @@ def test_implicit_matches_the_explicit_reference(name):
     ref = REFERENCES[name]
     cols, prov = read_reference(reference_path(name))
     assert prov["case_overrides"] == ref.overrides(explicit=False)
-    # the implicit run with load steps of at most 0.5 % (IMPLICIT_STEPS; the default 2 %
-    # steps put the centre angle 0.62° off at cell 1/3 past jamming: a load-step error)
+    # the implicit run at its default load steps (IMPLICIT_STEPS is empty)
     out = BiasExtension(ref.load(explicit=False), MPI.COMM_WORLD).run()
     assert out.status == "limit" and prov["status"] == "limit"
     # both stop at the same kinematic limit (measured: within 0.1 % of elongation)

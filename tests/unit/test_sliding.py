@@ -35,8 +35,8 @@ def test_sliding_run_before_jamming_agrees_with_the_thesis_model(comm):
 
     Measured beyond (benchmarks/bias_extension_sliding.py, not tested here): on the
     thesis mesh (cell 1/6 in) the defaults reach 30 % with every quad convex (the thesis
-    model stops at 19.3 %); half the penalty changes force by up to 4.8 % and the angle by
-    up to 0.56°, twice the penalty makes Newton fail at 22.6 %. Experimental."""
+    model stops at 19.3 %); half the penalty changes force by up to 1.7 % and the angle by
+    up to 0.1°, twice the penalty makes Newton fail at 21.1 %."""
     sets = {"loading.max_elongation": 0.15}
     run = BiasExtension(_case(**sets), comm)
     sliding = run.run()
