@@ -281,33 +281,33 @@ def _plots(run, outcome, frames, run_dir: Path):
         title=title,
         jamming_half_angles=th,
     )
-    if frames:
+    # the deformed series coloured by half fiber angle, and by the medium's stage
+    series = (
+        ("values", "deformed.png", {"label": "half fiber angle (deg)"}),
+        (
+            "stage",
+            "stages.png",
+            {
+                "label": "transition-medium stage (1 friction, 2 jamming, 3 sliding)",
+                "cmap": "plasma",
+                "vmin": 1.0,
+                "vmax": 3.0,
+            },
+        ),
+    )
+    for key, name, style in series:
+        if not frames or not all(key in f for f in frames):
+            continue
         f0 = frames[0]
         plot_deformed_series(
             [
-                {"nodes_xy": f["nodes_xy"], "values": f["values"], "elongation": f["elongation"]}
+                {"nodes_xy": f["nodes_xy"], "values": f[key], "elongation": f["elongation"]}
                 for f in frames
             ],
-            run_dir / "deformed.png",
+            run_dir / name,
             quads=f0["quads"],
             tows=f0["tows"],
             tow_family=f0["tow_family"],
-            label="half fiber angle (deg)",
             title=title,
+            **style,
         )
-        if all("stage" in f for f in frames):  # frames of a restarted run's first part too
-            plot_deformed_series(
-                [
-                    {"nodes_xy": f["nodes_xy"], "values": f["stage"], "elongation": f["elongation"]}
-                    for f in frames
-                ],
-                run_dir / "stages.png",
-                quads=f0["quads"],
-                tows=f0["tows"],
-                tow_family=f0["tow_family"],
-                label="transition-medium stage (1 friction, 2 jamming, 3 sliding)",
-                title=title,
-                cmap="plasma",
-                vmin=1.0,
-                vmax=3.0,
-            )
