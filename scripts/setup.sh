@@ -125,22 +125,29 @@ run_main() {
 run_tests() {
   cd "$ROOT"
   local rc=0
-  say "tests, serial"
-  "$VENV/bin/python" -m pytest -m "not slow" "$@" || rc=$?
-  [ "$rc" = 0 ] || { say "serial tests failed (exit $rc)"; exit "$rc"; }
-  # Under MPI the suite runs in batches, each in its own mpiexec: DOLFINx objects hold
-  # MPI communicators until they are collected, and one process running the whole
-  # suite exhausts MPICH's 2048 context ids ("Too many communicators", measured).
-  if [ $# -gt 0 ]; then  # the caller's own selection: one run
+  # The suite runs in batches, each in its own process (serially) or mpiexec (np=2):
+  # DOLFINx objects hold MPI communicators until they are collected, and one process
+  # running the whole suite exhausts MPICH's 2048 context ids ("Too many communicators":
+  # measured under mpiexec -n 2, and serially too once the suite passed ~700 tests).
+  local batch
+  local -a groups=("tests/regression" "tests/unit/test_[ab]*.py" "tests/unit/test_c*.py"
+    "tests/unit/test_[d-m]*.py" "tests/unit/test_[n-r]*.py" "tests/unit/test_[s-z]*.py")
+  if [ $# -gt 0 ]; then  # the caller's own selection: one run each way
+    say "tests, serial"
+    "$VENV/bin/python" -m pytest -m "not slow" "$@" || rc=$?
+    [ "$rc" = 0 ] || { say "serial tests failed (exit $rc)"; exit "$rc"; }
     say "tests, mpiexec -n 2"
     timeout 1800 "$VENV/bin/mpiexec" -n 2 "$VENV/bin/python" "$ROOT/scripts/pytest_mpi.py" \
       -m "not slow" "$@" || rc=$?
     [ "$rc" = 0 ] || { say "parallel tests failed (exit $rc)"; exit "$rc"; }
     return 0
   fi
-  local batch
-  local -a groups=("tests/regression" "tests/unit/test_[ab]*.py" "tests/unit/test_c*.py"
-    "tests/unit/test_[d-m]*.py" "tests/unit/test_[n-r]*.py" "tests/unit/test_[s-z]*.py")
+  for batch in "${groups[@]}"; do
+    say "tests, serial: $batch"
+    # shellcheck disable=SC2086  # the glob expands here, to a list of test files
+    "$VENV/bin/python" -m pytest -q -m "not slow" $batch || rc=$?
+    [ "$rc" = 0 ] || { say "serial tests failed (exit $rc)"; exit "$rc"; }
+  done
   for batch in "${groups[@]}"; do
     say "tests, mpiexec -n 2: $batch"
     # shellcheck disable=SC2086  # the glob expands here, to a list of test files
