@@ -900,6 +900,59 @@ class DrapeSolverConfig(SolverConfig):
     )
 
 
+class DrapeExplicitConfig(_Model):
+    """The drape run explicitly (``solver.method = "explicit"``; see
+    ``dolfinx_preform.cases.drape_explicit``): central differences on the implicit run's
+    system with its contact and symmetry terms, the same mass (the preform's lumped mass
+    times ``loading.mass_scale``) and the same punch motion (``loading.punch_speed``), so
+    the two runs solve the same dynamic problem. The time step is ``safety`` times the
+    critical step (tows, membrane, contact). That problem is dynamic by design (inertia
+    regularises the implicit run): the kinetic energy's share is reported, and stops the
+    run only with ``enforce_quasi_static``. Times in s, penetrations in in, damping 1/s.
+    """
+
+    _section: ClassVar[str] = "explicit"
+
+    mass: Literal["lumped", "selective"] = Field(
+        "lumped",
+        description="the implicit run's lumped mass, or that plus selective mass on the tows' "
+        "axial stretching (a longer stable step; the quasi-static reference's choice)",
+    )
+    target_step: float = _real(
+        0.0,
+        "time step sought by the selective mass, s (0: the membrane's and the contact's "
+        "stable step)",
+        ge=0,
+    )
+    safety: float = _real(0.9, "factor on the critical time step", gt=0, le=1)
+    damping: float = _real(0.0, "mass-proportional damping α, 1/s", ge=0)
+    commit_every: int = _integer(10, "commit the medium's history every N time steps", ge=1)
+    check_every: int = _integer(
+        50,
+        "check validity and energies every N time steps (a multiple of commit_every)",
+        ge=1,
+    )
+    row_interval: float = _real(0.005, "punch travel between history rows, in", gt=0)
+    max_kinetic_ratio: float = _real(
+        0.05, "quasi-static check: largest kinetic / internal energy", gt=0, lt=1
+    )
+    enforce_quasi_static: bool = _flag(
+        False, "stop the run (failed) when the quasi-static check fails (else report it)"
+    )
+
+    @model_validator(mode="after")
+    def _multiple(self) -> DrapeExplicitConfig:
+        if self.check_every % self.commit_every:
+            raise InputError(
+                "check_every",
+                f"{self.check_every} must be a multiple of commit_every = {self.commit_every}",
+            )
+        return self
+
+    def _unused(self) -> set[str]:
+        return {"target_step"} if self.mass == "lumped" else set()
+
+
 class DrapeCase(_Model):
     """The hemisphere draping run of the thesis (§3.5–3.6; BRIEF §4)."""
 
@@ -911,15 +964,16 @@ class DrapeCase(_Model):
     loading: DrapeLoadingConfig = Field(default_factory=DrapeLoadingConfig)
     solver: DrapeSolverConfig = Field(default_factory=DrapeSolverConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+    explicit: DrapeExplicitConfig = Field(default_factory=DrapeExplicitConfig)
 
     @model_validator(mode="after")
     def _fits(self) -> DrapeCase:
         self.medium_parameters()
-        if self.solver.method != "implicit":
+        if self.solver.method == "explicit" and self.tools.friction > 0:
             raise InputError(
-                "solver.method",
-                f"{_show(self.solver.method)}: the drape runs implicitly only for now "
-                "(must be 'implicit')",
+                "tools.friction",
+                f"{_show(self.tools.friction)}: the explicit drape is frictionless (the "
+                "regularised friction acts on a load step's slip): must be 0",
             )
         big = max(self.mesh.length, self.mesh.width)
         if not big < self.tools.holder_size:

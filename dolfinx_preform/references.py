@@ -7,6 +7,9 @@ explicit solver gives the same history under ``mpiexec -n 2`` to 1e-8, the force
     .venv/bin/python -m dolfinx_preform.references            # all of them
     .venv/bin/python -m dolfinx_preform.references --only bias_extension_cell_2_3
 
+The same command also makes the shallow-drape reference (``drape_cell_1_2.csv`` and
+``drape_cell_1_2_shape.csv``; :mod:`.references_drape`).
+
 Each file is a CSV of the explicit history (``EXPLICIT_HISTORY_COLUMNS``: the implicit
 columns plus time and the energies) after ``#`` header lines that carry its provenance:
 the command, the package version, the date, the case (its ``--set`` overrides and the
@@ -290,13 +293,19 @@ def main(argv: list[str] | None = None) -> int:
     with contextlib.suppress(ImportError):  # the PyPI wheel's MPI preload; not on Debian
         import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
 
+    from .references_drape import DRAPE_REFERENCES, generate_drape
+
     argv = sys.argv[1:] if argv is None else argv
     p = argparse.ArgumentParser(prog=COMMAND, description=__doc__.split("\n\n")[0])
-    p.add_argument("--only", choices=sorted(REFERENCES), action="append", help="one reference")
+    names = sorted([*REFERENCES, *DRAPE_REFERENCES])
+    p.add_argument("--only", choices=names, action="append", help="one reference")
     p.add_argument("--out-dir", type=Path, default=REFERENCE_DIR, help="default tests/reference")
     args = p.parse_args(argv)
-    for name in args.only or REFERENCES:
-        path = generate(REFERENCES[name], args.out_dir, argv)
+    for name in args.only or [*REFERENCES, *DRAPE_REFERENCES]:
+        if name in DRAPE_REFERENCES:  # the shallow drape (references_drape.py)
+            path = generate_drape(DRAPE_REFERENCES[name], args.out_dir, argv, COMMAND)
+        else:
+            path = generate(REFERENCES[name], args.out_dir, argv)
         print(f"wrote {path}", flush=True)
     return 0
 

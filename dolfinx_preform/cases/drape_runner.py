@@ -61,6 +61,10 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
 
     from .drape import HISTORY_COLUMNS, Drape
 
+    if case.solver.method == "explicit":  # central differences: cases/drape_explicit.py
+        from .drape_explicit import run_drape_explicit
+
+        return run_drape_explicit(case, out, comm, restart=restart, on_step=on_step)
     run_dir = prepare_run_directory(out, comm, restart=restart)
     try:
         t_setup = time.perf_counter()

@@ -1,0 +1,179 @@
+"""The explicit drape (``preform run drape --solver explicit``) and the implicit drape
+against its shallow-drape reference in tests/reference/ (issue 5). Serially and under
+``mpiexec -n 2``.
+
+The reference (``python -m dolfinx_preform.references``; see
+``dolfinx_preform/references_drape.py`` for why it is made at mass scale 0.0003) is the
+explicit run of the reduced drape of CI (cell 1/2 in to 0.2 in); the implicit run of the
+same case runs here and is compared: punch force within 3 % (relative L2 over the common
+range), pole half angle within 0.5°, shape within 2 % of the penetration (largest nodal
+distance at 0.1 and 0.2 in), the issue's tolerances. Measured: force 1.7 %, pole half
+angle 0.002°; the shape does not pass (the numbers in its xfail reason; strict: a pass is
+reported as a failure, so the mark goes when the comparison starts to pass).
+"""
+
+import json
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from dolfinx_preform.cases.drape import HISTORY_COLUMNS, Drape
+from dolfinx_preform.cases.drape_explicit import DRAPE_ENERGY_COLUMNS, ExplicitDrape
+from dolfinx_preform.cli import main
+from dolfinx_preform.config import load_case
+from dolfinx_preform.references import ANGLE_TOLERANCE, FORCE_TOLERANCE, REFERENCE_DIR
+from dolfinx_preform.references_drape import (
+    DRAPE_REFERENCES,
+    SHAPE_TOLERANCE,
+    compare_drape,
+    node_table,
+    read_drape_reference,
+    read_shape,
+    shape_path,
+)
+from dolfinx_preform.results import read_history
+
+#: A very short explicit drape: cell 1/2 in, to 0.005 in at the case's own mass (1638
+#: time steps of 3.05e-6 s).
+SHORT = {
+    "mesh.cell": "0.5",
+    "loading.max_penetration": "0.005",
+    "loading.output_levels": "[0.0025]",
+}
+
+
+def _case(sets, **extra):
+    return load_case("drape", overrides=[f"{k}={v}" for k, v in {**sets, **extra}.items()])
+
+
+@pytest.fixture(scope="module", params=sorted(DRAPE_REFERENCES))
+def comparison(request):
+    """The implicit run of a reference's case against the reference."""
+    ref = DRAPE_REFERENCES[request.param]
+    path = REFERENCE_DIR / f"{ref.name}.csv"
+    cols, prov = read_drape_reference(path)
+    assert prov["case_overrides"] == ref.overrides(explicit=False)
+    ref_shapes = read_shape(shape_path(path))
+    assert sorted(ref_shapes) == sorted(ref.shape_levels)
+    run = Drape(ref.load(explicit=False), MPI.COMM_WORLD)
+    shapes = {}
+
+    def on_step(row, milestone, newton):
+        for level in ref.shape_levels:
+            if abs(row["penetration"] - level) < 1e-9:
+                shapes[level] = node_table(*run.gathered_nodes())
+
+    out = run.run(on_step=on_step)
+    assert out.status == "completed", out.reason
+    c = compare_drape(out.history, cols, shapes, ref_shapes)
+    assert c.common_end == pytest.approx(ref.case["loading.max_penetration"])
+    assert set(c.shape) == set(ref.shape_levels)
+    return c
+
+
+def test_implicit_drape_pole_angle_matches_the_reference(comparison):
+    assert comparison.angle_max_diff < ANGLE_TOLERANCE, comparison
+
+
+def test_implicit_drape_punch_force_matches_the_reference(comparison):
+    assert comparison.force_rel_l2 < FORCE_TOLERANCE, comparison
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured 20 % of the penetration at 0.1 in, 16 % at 0.2 in (2 % allowed), in "
+    "the free blank inside the holder opening (0.4 % between the plates), in both "
+    "directions: at 0.1 in 0.038 (implicit) against 0.059 in (explicit) at 2 in from the "
+    "pole, at 0.2 in 0.072 against 0.040 in at (6.5, 4.5). There slack tows and a membrane "
+    "without bending stiffness leave the shape nearly undetermined: the implicit run's own "
+    "shape moves by 17 % of the penetration when its steps are halved (mass scale 0.001), "
+    "the explicit one's by 23 % when its time step is halved (mass scale 0.01)",
+)
+def test_implicit_drape_shape_matches_the_reference(comparison):
+    assert comparison.shape_max < SHAPE_TOLERANCE, comparison
+
+
+@pytest.mark.parametrize("name", sorted(DRAPE_REFERENCES))
+def test_drape_reference_files_carry_their_provenance(name):
+    path = REFERENCE_DIR / f"{name}.csv"
+    cols, prov = read_drape_reference(path)
+    for p in (path, shape_path(path)):
+        text = p.read_text()
+        assert "# command: python -m dolfinx_preform.references" in text
+        assert "# package version: " in text and "date: " in text
+    for key in ("command", "package_version", "date", "case_overrides", "explicit", "status"):
+        assert key in prov
+    assert prov["status"] == "completed"
+    assert cols["penetration"][-1] == pytest.approx(prov["final_penetration"], rel=1e-12)
+    assert np.all(np.diff(cols["penetration"]) > 0)
+    # the explicit energy balance W = U + K + D holds to the scheme's O(dt²)
+    assert prov["max_energy_balance_error"] < 1e-2
+
+
+def test_explicit_drape_holds_the_symmetry_constraints_and_agrees_in_parallel():
+    """The centre node stays fixed in plane, the diagonal node keeps u_x = u_y exactly
+    (the constraint on its acceleration), and COMM_SELF and COMM_WORLD give the same
+    history (1e-8 relative)."""
+    case = _case(SHORT, **{"loading.max_penetration": "0.0025", "loading.output_levels": "[]"})
+    histories = {}
+    for name, comm in (("self", MPI.COMM_SELF), ("world", MPI.COMM_WORLD)):
+        run = ExplicitDrape(case, comm)
+        out = run.run()
+        assert out.status == "completed", out.reason
+        X, u = run.drape.gathered_nodes()
+        c = np.array([4.0, 4.0])
+        centre = np.flatnonzero(np.linalg.norm(X[:, :2] - c, axis=1) < 1e-9)
+        diag = np.flatnonzero(np.linalg.norm(X[:, :2] - (c + 1.0), axis=1) < 1e-9)
+        assert np.abs(u[centre, :2]).max() == 0.0
+        assert abs(u[diag, 0] - u[diag, 1]).max() <= 1e-15 * max(np.abs(u).max(), 1e-300)
+        assert abs(u[diag, 0]).max() > 0.0  # it moves: the constraint is not a fixity
+        histories[name] = out.history
+    a, b = histories["self"], histories["world"]
+    assert [r["step"] for r in a] == [r["step"] for r in b]
+    for col in ("punch_force", "punch_work", "kinetic_energy", "drawin_edge"):
+        x = np.array([r[col] for r in a])
+        y = np.array([r[col] for r in b])
+        np.testing.assert_allclose(y, x, rtol=1e-8, atol=1e-14, err_msg=col)
+
+
+def test_preform_run_drape_explicit_writes_its_results(shared_tmp):
+    out = shared_tmp / "drape-explicit"
+    sets = [a for k, v in SHORT.items() for a in ("--set", f"{k}={v}")]
+    rc = main(["run", "drape", "--solver", "explicit", "--out", str(out), "--quiet", *sets])
+    assert rc == 0
+    hist = read_history(out / "history.csv")
+    assert list(hist) == HISTORY_COLUMNS
+    assert hist["penetration"][-1] == pytest.approx(0.005)
+    assert np.all(hist["newton_iterations"] == 0)
+    energy = read_history(out / "energy.csv")
+    assert list(energy) == DRAPE_ENERGY_COLUMNS
+    assert np.all(energy["punch_work"] >= 0)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    assert summary["parameters"]["solver"]["method"] == "explicit"
+    qs = summary["explicit"]["quasi_static"]
+    # at the case's own mass and speed the drape is dynamic: reported, not enforced
+    assert qs["enforced"] is False and qs["passed"] is False
+    assert summary["explicit"]["max_energy_balance_error"] < 1e-2
+    assert (out / "fields").is_dir() and (out / "case.toml").is_file()
+
+
+def test_explicit_drape_can_enforce_the_quasi_static_check(shared_tmp):
+    """With explicit.enforce_quasi_static the dynamic drape fails (exit 1) and keeps the
+    rows it wrote."""
+    out = shared_tmp / "drape-explicit-qs"
+    sets = [a for k, v in SHORT.items() for a in ("--set", f"{k}={v}")]
+    qs = ["--set", "explicit.enforce_quasi_static=true"]
+    rc = main(["run", "drape", "--solver", "explicit", "--out", str(out), "--quiet", *sets, *qs])
+    assert rc == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "not quasi-static" in summary["reason"]
+
+
+def test_explicit_drape_refuses_friction(shared_tmp):
+    out = shared_tmp / "drape-explicit-friction"
+    friction = ["--set", "tools.friction=0.2"]
+    rc = main(["run", "drape", "--solver", "explicit", "--out", str(out), "--quiet", *friction])
+    assert rc == 2
+    assert not out.exists()
