@@ -62,6 +62,10 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
     from .drape import HISTORY_COLUMNS, Drape
     from .drape_restart import DrapeCheckpointer
 
+    if case.solver.method == "explicit":  # central differences: cases/drape_explicit.py
+        from .drape_explicit import run_drape_explicit
+
+        return run_drape_explicit(case, out, comm, restart=restart, on_step=on_step)
     resume_from = None
     if restart:  # a checkpoint of the same case, or one line and nothing written
         from .restart import check_restart
