@@ -42,11 +42,12 @@ DEFAULT_OPTIONS: dict[str, object] = {
     "redistribute_pc_type": "lu",
     "redistribute_pc_factor_mat_solver_type": "mumps",
     "redistribute_mat_mumps_icntl_7": 7,
-    # workspace 100 % above MUMPS' estimate (its default: 20 %): on the h/2 bias mesh
+    # workspace 400 % above MUMPS' estimate (its default: 20 %): on the h/2 bias mesh
     # with sliding tows (112320 unknowns) the factorisation failed with FACTOR_OUTMEMORY
-    # (MUMPS INFOG(1) = -9, delayed pivots) at 10 % elongation, every step cut back
-    # (benchmarks/scaling.py)
-    "redistribute_mat_mumps_icntl_14": 100,
+    # (MUMPS INFOG(1) = -9, delayed pivots) at 10 % elongation with 20 %; on the h/4 mesh
+    # (445824 unknowns, np=2) the first factorisation failed with 100 % and went through
+    # with 400 %, to 25 % at 1.8 GiB per rank (benchmarks/scaling.py; README)
+    "redistribute_mat_mumps_icntl_14": 400,
 }
 
 #: Linear solver presets (``solver.linear_solver``), merged over ``DEFAULT_OPTIONS``.
