@@ -129,13 +129,23 @@ class NewtonSolver:
         """Solve F(x) = 0 from the initial guess x (updated in place)."""
         self._residuals = []
         t0 = time.perf_counter()
+        # SNES solves into a work vector: when a PETSc error aborts SNESSolve, the read
+        # lock it put on its solution vector is never popped, and that vector can no longer
+        # be written (seen as "VecCopy ... locked for read-only access" on the next
+        # attempt); the locked work vector is then dropped, the caller's x stays usable.
+        work = getattr(self, "_work", None)
+        if work is None or work.getSizes() != x.getSizes():
+            work = self._work = x.duplicate()
+        x.copy(work)
         try:
-            self.snes.solve(None, x)
+            self.snes.solve(None, work)
         except PETSc.Error as e:  # e.g. a zero pivot in the factorisation
+            self._work = None
             its = self.snes.getIterationNumber()
             return NewtonResult(False, f"PETSc error {e.ierr}", its, list(self._residuals))
         finally:
             self.solve_time += time.perf_counter() - t0
+        work.copy(x)
         code = self.snes.getConvergedReason()
         res = list(self._residuals)
         ok = code > 0 and all(math.isfinite(r) for r in res)
