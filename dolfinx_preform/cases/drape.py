@@ -29,6 +29,20 @@ How the implicit drape gets through (what the trials of issue 4 lacked):
   Dirichlet condition and a stiff point spring on u_x − u_y. Both hold for the symmetric
   solution, so they do not change it.
 
+**The holder's margin.** A frictionless holder lets the punch draw the blank in, and
+the set-up has little to spare. At 2.5 in the sphere's centre is 0.5 in above the plates;
+along a blank axis the meridian path from the pole over the punch (its tangent point
+50.6° from the pole, arc 1.77 in) and down the tangent to the opening's edge (2.29 in)
+is 4.06 in long against 3 in flat, and the blank overlaps the plates by only 1 in there.
+Along a diagonal the path is 4.98 in against 4.24 in, with 1.41 in of overlap (the tows
+run along the diagonals, so this is where they must draw in). The axes have 1.06 in to
+find from draw-in and from extension by scissoring. Measured at cell 1/2 in: the edge
+midpoints are drawn 0.53 in at 1.79 in and pass the plates' inner edge at 2.105 in, in a
+dynamic slip with the kinetic energy growing to a third of the punch work.
+:meth:`Drape.holder_margin` measures how far the blank's edge still is from the opening,
+and a step that takes it inside ends the run with status ``limit``. Before this check
+the run went on until Newton failed.
+
 Contact is nodal penalty (:mod:`..solver.nodal`); the penalty rule is documented at
 :func:`penalty_stiffness`. Each converged step appends one row to ``history.csv``
 (:data:`HISTORY_COLUMNS`). Units: in, lbf, s, psi, lbf·in, degrees.
@@ -194,6 +208,15 @@ class Drape:
             "drawin_corner_free": [(L, 0), (0, W)],
         }
         Xn = self.nodes.X[:, :2]
+        tol = 1e-9 * self.spec.hx
+        on_edge = (
+            (np.abs(Xn[:, 0]) < tol)
+            | (np.abs(Xn[:, 0] - L) < tol)
+            | (np.abs(Xn[:, 1]) < tol)
+            | (np.abs(Xn[:, 1] - W) < tol)
+        )
+        half = self.case.tools.holder_opening / 2
+        self._edge = np.flatnonzero(on_edge & (np.abs(Xn - self.center).max(axis=1) > half))
         self._drawin = {}
         for key, pts in groups.items():
             sel = [
@@ -271,6 +294,18 @@ class Drape:
             cnt = comm.allreduce(len(sel))
             out[key] = tot / cnt if cnt else math.nan
         return out
+
+    def holder_margin(self) -> float:
+        """How far the blank's edge still is from the holder opening (in): the smallest
+        plan distance, in the opening's square norm, of a node on the blank's edge that
+        started under the plates to the opening's edge (the plates' inner edge). Negative
+        once a piece of the edge has been drawn into the opening: the holder no longer
+        holds it there (``limit``, see :meth:`run`). +inf if no edge node starts under the
+        plates. Collective."""
+        x = self.nodes.X[self._edge, :2] + self._nodal_u()[self._edge, :2]
+        half = self.case.tools.holder_opening / 2
+        local = float((np.abs(x - self.center).max(axis=1) - half).min(initial=np.inf))
+        return self.comm.allreduce(local, op=MPI.MIN)
 
     def gathered_nodes(self) -> tuple[np.ndarray, np.ndarray]:
         """(X, u) of every node of the blank on every rank (reference positions and
@@ -403,8 +438,10 @@ class Drape:
         self, on_step=None, wall_budget: float | None = None, *, resume=None, checkpoint=None
     ) -> RunOutcome:
         """Run the punch travel; ``on_step(row, fields_due, newton_result)`` after each
-        converged step. Returns the outcome (status completed | failed, or ``stopped``
-        when ``wall_budget`` seconds of load loop are spent).
+        converged step. Returns the outcome (status completed | failed; ``limit`` when
+        the blank's edge has been drawn into the holder opening, :meth:`holder_margin`,
+        after the converged step that took it there, which is kept; or ``stopped`` when
+        ``wall_budget`` seconds of load loop are spent).
 
         ``checkpoint(run, state, u_n)`` is called after ``on_step`` with the loop state
         (:class:`~.drape_restart.DrapeLoopState`) and the converged vector; ``resume`` is a
@@ -505,6 +542,16 @@ class Drape:
                     history=history,
                 )
                 checkpoint(self, state, u_n)
+            margin = self.holder_margin()
+            if margin <= 0.0:
+                status = "limit"
+                reason = (
+                    f"the blank's edge was drawn {-margin:.3g} in into the holder opening at "
+                    f"penetration {ctl.load:.5g} in: the holder no longer holds it there "
+                    "(the frictionless holder lets the blank slip out; tools.friction or a "
+                    "larger blank keeps it)"
+                )
+                break
             spent = self.comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
             if wall_budget is not None and spent > wall_budget and not ctl.done:
                 status = "stopped"

@@ -501,8 +501,7 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
 
     import dolfinx.fem as fem
 
-    from .. import __version__
-    from ..config import case_to_dict, case_to_toml
+    from ..config import case_to_toml
     from ..results import (
         HISTORY_FILE,
         SUMMARY_FILE,
@@ -511,9 +510,8 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
         prepare_run_directory,
         write_json_atomic,
     )
-    from .drape_runner import _gather_cells, _ke_share, _plots
+    from .drape_runner import _gather_cells, _plots, drape_summary
     from .explicit_run import ENERGY_FILE
-    from .runner import UNITS
 
     if restart:
         raise InputError("--restart", "not available for the explicit drape: must be left out")
@@ -563,42 +561,8 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
         finally:
             if writer is not None:
                 writer.close()
-    last = outcome.history[-1] if outcome.history else {}
-    work = last.get("punch_work", 0.0)
-    max_pen = max((r["max_tool_penetration"] for r in outcome.history), default=0.0)
-    summary = {
-        "case": case.case,
-        "status": outcome.status,
-        "reason": outcome.reason,
-        "final_penetration": outcome.final_elongation,
-        "final_punch_force": last.get("punch_force"),
-        "final_pole_half_angle": last.get("pole_half_angle"),
-        "final_max_shear_angle": last.get("max_shear_angle"),
-        "max_tow_strain": max((r["max_tow_strain"] for r in outcome.history), default=None),
-        "max_tool_penetration": max_pen,
-        "penetration_below_tow_thickness": bool(max_pen < case.tows.thickness),
-        "contact_penalty_psi_per_in": run.penalty,
-        "kinetic_energy_share": (last.get("kinetic_energy", 0.0) / work) if work > 0 else None,
-        "dissipated_energy_share": (
-            (last.get("dissipated_energy", 0.0) / work) if work > 0 else None
-        ),
-        "max_kinetic_energy_share_after_first_output_level": _ke_share(outcome.history, case),
-        "steps": outcome.steps,
-        "newton_iterations": 0,
-        "attempts": outcome.attempts,
-        "wall_time": outcome.wall_time,
-        "setup_time": t_setup,
-        "time_assembling_residual": run.system.timers["residual"],
-        "mesh": {
-            "shells": run.preform.counts()["shells"],
-            "trusses": run.preform.counts()["trusses"],
-        },
-        "mpi_ranks": comm.size,
-        "units": {**UNITS, "energy": "lbf·in", "penetration": "in"},
-        "version": __version__,
-        "parameters": case_to_dict(case),
-        "explicit": xrun.summary(outcome),
-    }
+    summary = drape_summary(run, outcome, t_setup)
+    summary.update(newton_iterations=0, explicit=xrun.summary(outcome))
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
     if out_cfg.plots and comm.rank == 0 and outcome.history:
         _plots(run, outcome, frames, Path(run_dir))

@@ -32,7 +32,7 @@ from ..results import (
 )
 from .runner import UNITS
 
-__all__ = ["run_drape"]
+__all__ = ["drape_summary", "run_drape"]
 
 
 def _gather_cells(run, values):
@@ -126,11 +126,32 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
         finally:
             if writer is not None:
                 writer.close()
+    summary = drape_summary(run, outcome, t_setup)
+    summary.update(
+        newton_iterations=outcome.newton_iterations,
+        time_in_newton=run.newton.solve_time,
+        time_assembling_jacobian=run.system.timers["jacobian"],
+        restarted_from_step=resume.step if resume is not None else None,
+    )
+    write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
+    if out_cfg.plots and comm.rank == 0 and outcome.history:
+        _plots(run, outcome, frames, Path(run_dir))
+    comm.barrier()  # every rank returns once the pictures are on disk
+    return outcome, run_dir
+
+
+def drape_summary(run, outcome, setup_time: float) -> dict:
+    """The ``summary.json`` entries both drape solvers write: status and reason, the final
+    state, the largest tow strain and tool penetration (against the tow thickness), the
+    energy shares of the punch work, the holder margin, counts, timings, mesh, units and
+    the case. ``run`` is the :class:`~.drape.Drape` (the explicit run's own one). Collective.
+    """
+    case, comm = run.case, run.comm
     last = outcome.history[-1] if outcome.history else {}
     work = last.get("punch_work", 0.0)
-    thickness = case.tows.thickness
     max_pen = max((r["max_tool_penetration"] for r in outcome.history), default=0.0)
-    summary = {
+    counts = run.preform.counts()
+    return {
         "case": case.case,
         "status": outcome.status,
         "reason": outcome.reason,
@@ -140,36 +161,25 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
         "final_max_shear_angle": last.get("max_shear_angle"),
         "max_tow_strain": max((r["max_tow_strain"] for r in outcome.history), default=None),
         "max_tool_penetration": max_pen,
-        "penetration_below_tow_thickness": bool(max_pen < thickness),
+        "penetration_below_tow_thickness": bool(max_pen < case.tows.thickness),
         "contact_penalty_psi_per_in": run.penalty,
+        "holder_margin": run.holder_margin(),
         "kinetic_energy_share": (last.get("kinetic_energy", 0.0) / work) if work > 0 else None,
         "dissipated_energy_share": (
             (last.get("dissipated_energy", 0.0) / work) if work > 0 else None
         ),
         "max_kinetic_energy_share_after_first_output_level": _ke_share(outcome.history, case),
         "steps": outcome.steps,
-        "newton_iterations": outcome.newton_iterations,
         "attempts": outcome.attempts,
         "wall_time": outcome.wall_time,
-        "setup_time": t_setup,
-        "time_in_newton": run.newton.solve_time,
+        "setup_time": setup_time,
         "time_assembling_residual": run.system.timers["residual"],
-        "time_assembling_jacobian": run.system.timers["jacobian"],
-        "mesh": {
-            "shells": run.preform.counts()["shells"],
-            "trusses": run.preform.counts()["trusses"],
-        },
+        "mesh": {"shells": counts["shells"], "trusses": counts["trusses"]},
         "mpi_ranks": comm.size,
-        "restarted_from_step": resume.step if resume is not None else None,
         "units": {**UNITS, "energy": "lbf·in", "penetration": "in"},
         "version": __version__,
         "parameters": case_to_dict(case),
     }
-    write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
-    if out_cfg.plots and comm.rank == 0 and outcome.history:
-        _plots(run, outcome, frames, Path(run_dir))
-    comm.barrier()  # every rank returns once the pictures are on disk
-    return outcome, run_dir
 
 
 def _ke_share(history, case) -> float | None:

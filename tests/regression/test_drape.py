@@ -95,3 +95,25 @@ def test_restart_of_a_drape_without_a_checkpoint_is_refused(shared_tmp):
     rc = main(["run", "drape", "--out", str(out), "--restart", "--quiet"])
     assert rc == 2
     assert not (out / "history.csv").exists()
+
+
+def test_holder_margin_measures_the_blank_edge_against_the_opening(reduced):
+    """The blank's edge starts 1 in under the plates (8 in blank, 6 in opening) and is
+    drawn in by the punch: the margin is at most 1 in minus the edge midpoints' draw-in
+    (the midpoints are edge nodes), and positive at 0.2 in."""
+    run, outcome = reduced[0], reduced[1]
+    margin = run.holder_margin()
+    assert 0.0 < margin <= 1.0 - outcome.history[-1]["drawin_edge"] + 1e-12
+
+
+def test_a_blank_drawn_into_the_opening_stops_the_run_as_a_limit():
+    """With the opening 0.002 in short of the blank's edge the punch draws the edge into
+    it before 0.2 in (measured: at 0.14 in; the reduced run draws the edge midpoints in
+    by 0.0052 in at 0.2 in): the run stops with status ``limit`` after the converged step
+    that took the edge past the plates' inner edge, and says so."""
+    run = Drape(_case(**{"tools.holder_opening": "7.996"}), MPI.COMM_WORLD)
+    outcome = run.run()
+    assert outcome.status == "limit", outcome.reason
+    assert "drawn" in outcome.reason and "holder opening" in outcome.reason
+    assert outcome.history[-1]["penetration"] < 0.2
+    assert run.holder_margin() <= 0.0
