@@ -35,11 +35,14 @@ class Tool:
 
 
 def _distance_to_point(x: np.ndarray, c: np.ndarray):
-    d = x - c
-    r = np.linalg.norm(d, axis=1)
-    r = np.maximum(r, 1e-300)
-    n = d / r[:, None]
-    H = (_EYE[None] - n[:, :, None] * n[:, None, :]) / r[:, None, None]
+    # a diverging Newton iterate may carry huge positions: their inf/nan gaps make the
+    # residual non-finite, which fails the step (solver/newton.py), without a warning here
+    with np.errstate(over="ignore", invalid="ignore"):
+        d = x - c
+        r = np.linalg.norm(d, axis=1)
+        r = np.maximum(r, 1e-300)
+        n = d / r[:, None]
+        H = (_EYE[None] - n[:, :, None] * n[:, None, :]) / r[:, None, None]
     return r, n, H
 
 

@@ -37,7 +37,7 @@ is 4.06 in long against 3 in flat, and the blank overlaps the plates by only 1 i
 Along a diagonal the path is 4.98 in against 4.24 in, with 1.41 in of overlap (the tows
 run along the diagonals, so this is where they must draw in). The axes have 1.06 in to
 find from draw-in and from extension by scissoring. Measured at cell 1/2 in: the edge
-midpoints are drawn 0.53 in at 1.79 in and pass the plates' inner edge at 2.105 in, in a
+midpoints are drawn 0.53 in at 1.79 in and pass the plates' inner edge at 2.104 in, in a
 dynamic slip with the kinetic energy growing to a third of the punch work.
 :meth:`Drape.holder_margin` measures how far the blank's edge still is from the opening,
 and a step that takes it inside ends the run with status ``limit``. Before this check
