@@ -60,6 +60,16 @@ def create_mesh(comm, cells: np.ndarray, x: np.ndarray, domain: ufl.Mesh, partit
     return dolfinx.mesh.create_mesh(comm, cells, x, domain, partitioner=partitioner)
 
 
+def shared_facet_partitioner():
+    """A cell partitioner that ghosts the cells across each rank's boundary facets
+    (``GhostMode.shared_facet``; 0.10 on also take the facet-to-cell link count, 2 for a
+    manifold without branches)."""
+    gm = dolfinx.mesh.GhostMode.shared_facet
+    if DOLFINX_VERSION >= (0, 10):
+        return dolfinx.mesh.create_cell_partitioner(gm, 2)
+    return dolfinx.mesh.create_cell_partitioner(gm)
+
+
 def geometry_dofmap(mesh) -> np.ndarray:
     """(num_cells, nodes_per_cell) geometry dofmap (``dofmaps[0]`` from 0.10 on)."""
     if DOLFINX_VERSION >= (0, 10):

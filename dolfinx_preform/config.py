@@ -960,13 +960,23 @@ class DrapeExplicitConfig(_Model):
         return {"target_step"} if self.mass == "lumped" else set()
 
 
+class DrapeMediumConfig(MediumConfig):
+    """The drape's transition medium: :class:`MediumConfig`, plus the blank's bending
+    stiffness (``dolfinx_preform.materials.bending``): 0 is the thesis' membrane without
+    it; its LS-DYNA shells had E t³ / 12 = 3.4e-6 lbf·in (stage 1, E = 10 psi)."""
+
+    bending_stiffness: float = _real(
+        0.0, "bending stiffness D of the blank per unit width, lbf·in (0: none)", ge=0
+    )
+
+
 class DrapeCase(_Model):
     """The hemisphere draping run of the thesis (§3.5–3.6; BRIEF §4)."""
 
     case: Literal["drape"] = "drape"
     mesh: BlankConfig = Field(default_factory=BlankConfig)
     tows: DrapeTowConfig = Field(default_factory=DrapeTowConfig)
-    medium: MediumConfig = Field(default_factory=MediumConfig)
+    medium: DrapeMediumConfig = Field(default_factory=DrapeMediumConfig)
     tools: ToolsConfig = Field(default_factory=ToolsConfig)
     loading: DrapeLoadingConfig = Field(default_factory=DrapeLoadingConfig)
     solver: DrapeSolverConfig = Field(default_factory=DrapeSolverConfig)
@@ -976,6 +986,12 @@ class DrapeCase(_Model):
     @model_validator(mode="after")
     def _fits(self) -> DrapeCase:
         self.medium_parameters()
+        if self.solver.method == "explicit" and self.medium.bending_stiffness > 0:
+            raise InputError(
+                "medium.bending_stiffness",
+                f"{_show(self.medium.bending_stiffness)}: the explicit drape has no bending "
+                "stiffness (its stable step ignores it): must be 0",
+            )
         if self.solver.method == "explicit" and self.tools.friction > 0:
             raise InputError(
                 "tools.friction",

@@ -202,7 +202,10 @@ def _tags(mesh, dim, entities, values) -> MeshTags:
 
 
 def load_preform(
-    source: str | os.PathLike | None = None, comm: MPI.Comm = MPI.COMM_WORLD, rank: int = 0
+    source: str | os.PathLike | None = None,
+    comm: MPI.Comm = MPI.COMM_WORLD,
+    rank: int = 0,
+    ghost_facets: bool = False,
 ) -> PreformMesh:
     """Make the membrane and tow meshes of a preform.
 
@@ -211,6 +214,9 @@ def load_preform(
             exist on ``rank``, e.g. from :func:`~.geometry.checkerboard_model`).
         comm: the communicator the meshes live on.
         rank: the rank that reads the model.
+        ghost_facets: partition the membrane with ``GhostMode.shared_facet`` (each rank
+            also holds the cells across its boundary facets), which interior-facet
+            integrals need (:mod:`.materials.bending`); DOLFINx's default is no ghosts.
     """
     data, error = None, None
     if comm.rank == rank:
@@ -249,7 +255,12 @@ def load_preform(
         lines = np.empty((0, 2), np.int64)
     num_nodes, groups = comm.bcast(meta, root=rank)
 
-    membrane = compat.create_mesh(comm, quads, x, compat.coordinate_element(_GMSH_QUAD))
+    partitioner = None
+    if ghost_facets and comm.size > 1:
+        partitioner = compat.shared_facet_partitioner()
+    membrane = compat.create_mesh(
+        comm, quads, x, compat.coordinate_element(_GMSH_QUAD), partitioner=partitioner
+    )
     tows = compat.create_mesh(comm, lines, x, compat.coordinate_element(_GMSH_LINE))
 
     def mine(a, n):

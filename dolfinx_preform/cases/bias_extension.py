@@ -416,15 +416,16 @@ class BiasExtension:
         )
 
 
-def build_checkerboard(spec, comm: MPI.Comm):
-    """The membrane and tow meshes of the checkerboard ``spec`` (gmsh on rank 0)."""
+def build_checkerboard(spec, comm: MPI.Comm, ghost_facets: bool = False):
+    """The membrane and tow meshes of the checkerboard ``spec`` (gmsh on rank 0);
+    ``ghost_facets``: see :func:`~..mesh.load_preform`."""
     from ..geometry import checkerboard_model, gmsh_session
 
     with contextlib.ExitStack() as stack:
         if comm.rank == 0:
             stack.enter_context(gmsh_session())
         checkerboard_model(spec, comm=comm)
-        return load_preform(None, comm)
+        return load_preform(None, comm, ghost_facets=ghost_facets)
 
 
 def tow_section(tows) -> TowSection:

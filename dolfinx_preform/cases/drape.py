@@ -58,6 +58,7 @@ import numpy as np
 from mpi4py import MPI
 
 from .. import compat, tags
+from ..materials.bending import HingeBending
 from ..materials.transition_medium import TransitionMedium
 from ..post.measures import cell_node_positions, corner_jacobians
 from ..solver.explicit import lumped_mass
@@ -126,16 +127,22 @@ class Drape:
         self.comm = comm
         spec = case.mesh.spec()
         self.spec = spec
-        self.preform = build_checkerboard(spec, comm)
+        D = case.medium.bending_stiffness
+        self.preform = build_checkerboard(spec, comm, ghost_facets=D > 0)
         params = case.medium_parameters()
         tw = case.tows
+        self.bending = HingeBending(self.preform.membrane, D) if D > 0 else None
         self.system = CoupledSystem(
             self.preform,
             lambda mesh: TransitionMedium(mesh, params, stage_rule=case.solver.stage_rule),
             tow_section(tw),
             mip=case.solver.mip,
+            extra=[self.bending.residual] if self.bending is not None else (),
             tow_compression_ratio=tw.compression_ratio,
             tow_slack_strain=tw.slack_strain,
+        )
+        self._bending_energy = (
+            fem.form(self.bending.energy(self.system.u)) if self.bending is not None else None
         )
         sys_ = self.system
         self.nodes = NodalSpace(sys_.Vs)
@@ -294,6 +301,13 @@ class Drape:
             cnt = comm.allreduce(len(sel))
             out[key] = tot / cnt if cnt else math.nan
         return out
+
+    def bending_energy(self) -> float:
+        """The blank's bending energy Π_b (lbf·in; 0 without ``medium.bending_stiffness``),
+        summed over ranks."""
+        if self._bending_energy is None:
+            return 0.0
+        return self.comm.allreduce(fem.assemble_scalar(self._bending_energy))
 
     def holder_margin(self) -> float:
         """How far the blank's edge still is from the holder opening (in): the smallest
@@ -548,8 +562,7 @@ class Drape:
                 reason = (
                     f"the blank's edge was drawn {-margin:.3g} in into the holder opening at "
                     f"penetration {ctl.load:.5g} in: the holder no longer holds it there "
-                    "(the frictionless holder lets the blank slip out; tools.friction or a "
-                    "larger blank keeps it)"
+                    "(it draws the blank in freely unless tools.friction > 0)"
                 )
                 break
             spent = self.comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)

@@ -164,6 +164,8 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "penetration_below_tow_thickness": bool(max_pen < case.tows.thickness),
         "contact_penalty_psi_per_in": run.penalty,
         "holder_margin": run.holder_margin(),
+        "bending_energy": run.bending_energy(),
+        "bending_energy_share": (run.bending_energy() / work) if work > 0 else None,
         "kinetic_energy_share": (last.get("kinetic_energy", 0.0) / work) if work > 0 else None,
         "dissipated_energy_share": (
             (last.get("dissipated_energy", 0.0) / work) if work > 0 else None

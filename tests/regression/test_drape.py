@@ -117,3 +117,43 @@ def test_a_blank_drawn_into_the_opening_stops_the_run_as_a_limit():
     assert "drawn" in outcome.reason and "holder opening" in outcome.reason
     assert outcome.history[-1]["penetration"] < 0.2
     assert run.holder_margin() <= 0.0
+
+
+def test_a_drape_with_bending_stiffness_agrees_serial_and_parallel():
+    """``medium.bending_stiffness`` adds the hinge energy (interior-facet integrals on a
+    membrane ghosted across the ranks' facets): the same history on COMM_SELF and
+    COMM_WORLD (1e-8), a positive bending energy below the punch work, and the
+    pole still at 45°."""
+    case = _case(
+        **{
+            "loading.max_penetration": "0.1",
+            "loading.output_levels": "[0.05]",
+            "medium.bending_stiffness": "1e-5",
+        }
+    )
+    runs = {
+        name: Drape(case, comm)
+        for name, comm in (("self", MPI.COMM_SELF), ("world", MPI.COMM_WORLD))
+    }
+    out = {name: run.run() for name, run in runs.items()}
+    a, b = out["self"], out["world"]
+    assert a.status == b.status == "completed", (a.reason, b.reason)
+    assert a.steps == b.steps
+    for col in ("punch_force", "max_shear_angle", "drawin_edge", "punch_work"):
+        x = np.array([r[col] for r in a.history])
+        y = np.array([r[col] for r in b.history])
+        np.testing.assert_allclose(y, x, rtol=1e-8, atol=1e-12, err_msg=col)
+    e_self, e_world = runs["self"].bending_energy(), runs["world"].bending_energy()
+    assert e_world == pytest.approx(e_self, rel=1e-8)
+    assert 0.0 < e_self < a.history[-1]["punch_work"]
+    assert abs(a.history[-1]["pole_half_angle"] - 45.0) < 0.5
+
+
+def test_bending_stiffness_is_checked():
+    """Negative: one line naming the field and its range; the explicit drape has none."""
+    from dolfinx_preform.exceptions import InputError
+
+    with pytest.raises(InputError, match="medium.bending_stiffness"):
+        _case(**{"medium.bending_stiffness": "1e-5", "solver.method": "explicit"})
+    with pytest.raises(InputError, match="medium.bending_stiffness.*>= 0"):
+        _case(**{"medium.bending_stiffness": "-1e-5"})

@@ -1,0 +1,92 @@
+"""The hinge bending energy of the blank (materials/bending.py): Kirchhoff's ½ D κ² for a
+cylinder along the grid, zero for rigid motions, the same on any number of ranks, and a
+consistent tangent in the coupled system."""
+
+import math
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from dolfinx_preform.cases.bias_extension import build_checkerboard
+from dolfinx_preform.geometry import CheckerboardSpec
+from dolfinx_preform.materials.bending import HingeBending
+from dolfinx_preform.materials.tow import TowSection
+from dolfinx_preform.materials.transition_medium import TransitionMedium
+from dolfinx_preform.solver.system import CoupledSystem
+
+from ..conftest import taylor_rates
+
+import dolfinx.fem as fem  # isort: skip
+
+SPEC = CheckerboardSpec(2.0, 1.0, 0.25)  # 8 × 4 square cells of h = 0.25 in
+D = 2.0e-4  # lbf·in
+
+
+def _mesh_and_u(comm):
+    pm = build_checkerboard(SPEC, comm, ghost_facets=True)
+    V = fem.functionspace(pm.membrane, ("Lagrange", 1, (3,)))
+    return pm, V, fem.Function(V)
+
+
+def _energy(bend, u):
+    return u.function_space.mesh.comm.allreduce(fem.assemble_scalar(fem.form(bend.energy(u))))
+
+
+@pytest.mark.parametrize("comm_name", ["self", "world"])
+def test_a_cylinder_along_the_grid_stores_half_D_kappa_squared(comm_name):
+    """X = (x, y, 0) → (R sin(x/R), y, R(1 − cos(x/R))): the quads stay flat, each of the
+    nx − 1 hinges across the bend turns by θ = h/R along its length W, the hinges along x
+    not at all; so Π_b = (nx − 1) W · ½ D · 4 sin²(θ/2) / h exactly, which is
+    ½ D κ² · (nx − 1) h W → Kirchhoff's ½ D κ² per unit area as h → 0."""
+    comm = MPI.COMM_SELF if comm_name == "self" else MPI.COMM_WORLD
+    pm, V, u = _mesh_and_u(comm)
+    R = 1.5
+    X = V.tabulate_dof_coordinates()
+    u.x.array[:] = np.stack(
+        [R * np.sin(X[:, 0] / R) - X[:, 0], 0 * X[:, 1], R * (1 - np.cos(X[:, 0] / R))], axis=1
+    ).ravel()
+    bend = HingeBending(pm.membrane, D)
+    h, nx, W = SPEC.cell, SPEC.nx, SPEC.width
+    theta = h / R
+    exact = (nx - 1) * W * 0.5 * D * 4 * math.sin(theta / 2) ** 2 / h
+    assert _energy(bend, u) == pytest.approx(exact, rel=1e-10)
+    kirchhoff = 0.5 * D / R**2 * (nx - 1) * h * W
+    assert _energy(bend, u) == pytest.approx(kirchhoff, rel=theta**2 / 12 + 1e-9)
+
+
+def test_rigid_motions_store_no_bending_energy(comm):
+    pm, V, u = _mesh_and_u(comm)
+    X = V.tabulate_dof_coordinates()
+    c, s = math.cos(0.7), math.sin(0.7)
+    rot = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]) @ np.array(
+        [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    )
+    u.x.array[:] = (X @ rot.T - X + np.array([0.3, -0.2, 1.1])).ravel()
+    assert abs(_energy(HingeBending(pm.membrane, D), u)) < 1e-18
+
+
+def test_bending_stiffness_must_be_positive():
+    from dolfinx_preform.exceptions import InputError
+
+    pm = build_checkerboard(SPEC, MPI.COMM_SELF)
+    with pytest.raises(InputError, match="medium.bending_stiffness"):
+        HingeBending(pm.membrane, -1.0)
+
+
+def test_the_coupled_tangent_with_bending_is_consistent(comm):
+    """Taylor test on membrane + tows + bending (MIP off): second-order remainders."""
+    pm = build_checkerboard(SPEC, comm, ghost_facets=True)
+    bend = HingeBending(pm.membrane, 1.0e-2)
+    system = CoupledSystem(pm, TransitionMedium, TowSection(), mip=False, extra=[bend.residual])
+    x = system.u.x.petsc_vec.duplicate()
+    n = system.Vs.dofmap.index_map.size_local
+    X = system.Vs.tabulate_dof_coordinates()[:n]
+    x.array[:] = np.stack(
+        [0.05 * X[:, 1] ** 2, -0.03 * X[:, 0] * X[:, 1], 0.2 * np.sin(2 * X[:, 0]) * X[:, 1]],
+        axis=1,
+    ).ravel()
+    d = x.duplicate()
+    d.array[:] = np.random.default_rng(comm.rank).standard_normal(d.array.size) * 1e-3
+    rem, rates = taylor_rates(system, x, d)
+    assert min(rates) > 1.95, (rem, rates)
