@@ -153,7 +153,7 @@ def test_bending_stiffness_is_checked():
     """Negative: one line naming the field and its range; the explicit drape has none."""
     from dolfinx_preform.exceptions import InputError
 
-    with pytest.raises(InputError, match="medium.bending_stiffness"):
+    with pytest.raises(InputError, match=r"medium\.bending_stiffness"):
         _case(**{"medium.bending_stiffness": "1e-5", "solver.method": "explicit"})
-    with pytest.raises(InputError, match="medium.bending_stiffness.*>= 0"):
+    with pytest.raises(InputError, match=r"medium\.bending_stiffness.*>= 0"):
         _case(**{"medium.bending_stiffness": "-1e-5"})

@@ -70,7 +70,7 @@ def test_bending_stiffness_must_be_positive():
     from dolfinx_preform.exceptions import InputError
 
     pm = build_checkerboard(SPEC, MPI.COMM_SELF)
-    with pytest.raises(InputError, match="medium.bending_stiffness"):
+    with pytest.raises(InputError, match=r"medium\.bending_stiffness"):
         HingeBending(pm.membrane, -1.0)
 
 
