@@ -114,6 +114,8 @@ def main():
         "kinetic_energy_share_final": last.get("kinetic_energy", 0) / work if work else None,
         "dissipated_energy_share_final": last.get("dissipated_energy", 0) / work if work else None,
         "max_wrinkling_deg": max((r["wrinkling"] for r in h), default=None),
+        "bending_energy_share_final": run.bending_energy() / work if work else None,
+        "holder_margin_in": run.holder_margin(),
         "symmetry_errors": run.symmetry_errors(),
         "axis_shear_vs_pin_jointed_net": [
             {"r_in": float(a), "shear_deg": float(b), "pin_jointed_deg": float(c)}
