@@ -46,6 +46,9 @@ implicit run); the rows so far are kept.
 Friction is refused (``tools.friction`` must be 0): the regularised Coulomb law acts on a
 load step's slip, which has no counterpart in a time step of ~1e-6 s.
 
+A restart checkpoint is written every ``output.checkpoint_every`` history rows, and
+``--restart`` goes on from the newest one (:mod:`.drape_explicit_restart`).
+
 Units: inch, lbf, s, psi; energies lbf·in; angles in degrees.
 """
 
@@ -168,6 +171,10 @@ class _DiagonalConstraint:
         lag = self.op.refresh()
         self._setup()
         return lag
+
+    def _factorise(self):  # a restart: the selective mass re-assembled from its direction
+        self.op._factorise()
+        self._setup()
 
     def accel(self, f, ddlam):
         a = self.op.accel(f, ddlam)
@@ -314,17 +321,23 @@ class ExplicitDrape:
         }
 
     # -- the time loop ----------------------------------------------------------------
-    def run(self, on_step=None, on_energy=None) -> ExplicitDrapeOutcome:
+    def run(self, on_step=None, on_energy=None, *, resume=None, checkpoint=None):
         """Integrate the punch travel; ``on_step(row, is_output_level)`` after each history
         row, ``on_energy(record)`` (:data:`DRAPE_ENERGY_COLUMNS`) at every check and row.
-        Collective."""
+        Returns the :class:`ExplicitDrapeOutcome`. Collective.
+
+        ``checkpoint(self, state)`` is called after each row's ``on_step`` with the loop
+        state (:class:`~.drape_explicit_restart.ExplicitDrapeLoopState`); ``resume`` is
+        such a state from :func:`~.drape_explicit_restart.restore_explicit_drape` (the
+        integrator, the medium and the punch position already restored) to go on from."""
         integ = self.integrator
         ld = self.case.loading
         v = ld.punch_speed
         levels = self.levels()
         milestones = set(ld.levels())
         x = self.settings
-        integ.start(0.0)
+        if resume is None:
+            integ.start(0.0)
         t0 = time.perf_counter()
         history: list[dict] = []
         status, reason = "completed", f"reached penetration {ld.max_penetration:g} in"
@@ -335,6 +348,13 @@ class ExplicitDrape:
         f_prev = self._punch_force_local()
         k_out = 0
         last_e = self._energies(0.0)
+        if resume is not None:  # go on from a checkpoint (taken at a row)
+            history = list(resume.history)
+            dt, min_dt, k_out = resume.dt, resume.min_dt, resume.k_out
+            max_ratio, max_share = resume.max_ratio, resume.max_share
+            max_balance, work_local = resume.max_balance, resume.work
+            last_e = self._energies(self.comm.allreduce(work_local))
+            t0 -= resume.wall_time
         self._say(
             "explicit drape: dt %.4g s (elements %.4g s, %s; contact %.4g s), %.4g s of "
             "punch travel, %d steps or more, mass scale %g",
@@ -413,6 +433,22 @@ class ExplicitDrape:
                 if on_step is not None:
                     on_step(row, any(abs(row["penetration"] - m) < 1e-9 for m in milestones))
                 k_out += 1
+                if checkpoint is not None:
+                    from .drape_explicit_restart import ExplicitDrapeLoopState
+
+                    state = ExplicitDrapeLoopState(
+                        step=integ.steps,
+                        k_out=k_out,
+                        dt=dt,
+                        min_dt=min_dt,
+                        max_ratio=max_ratio,
+                        max_share=max_share,
+                        max_balance=max_balance,
+                        work=work_local,
+                        wall_time=row["wall_time"],
+                        history=history,
+                    )
+                    checkpoint(self, state)
         final = history[-1]["penetration"] if history else 0.0
         wall = time.perf_counter() - t0
         self._say("%s: %s (%d steps, %.1f s)", status, reason, integ.steps, wall)
@@ -495,13 +531,17 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
     """Run the drape ``case`` explicitly into ``out`` (as :func:`.drape_runner.run_drape`:
     ``history.csv``, ``summary.json`` with an ``explicit`` section, ``case.toml``,
     ``fields/`` at the output levels, the plots) plus ``energy.csv``
-    (:data:`DRAPE_ENERGY_COLUMNS`, at every check and row). Returns ``(outcome,
-    run_dir)``."""
+    (:data:`DRAPE_ENERGY_COLUMNS`, at every check and row) and a restart checkpoint every
+    ``output.checkpoint_every`` rows (:mod:`.drape_explicit_restart`). With ``restart``
+    it goes on from the newest checkpoint in ``out`` (the same case, else one
+    :class:`InputError` and nothing written): ``history.csv`` and ``energy.csv`` are reset
+    to the checkpoint's rows, the rest of the fields go to
+    ``fields/restart-stepNNNNNN/``. Returns ``(outcome, run_dir)``."""
     from pathlib import Path
 
     import dolfinx.fem as fem
 
-    from ..config import case_to_toml
+    from ..config import case_to_dict, case_to_toml
     from ..results import (
         HISTORY_FILE,
         SUMMARY_FILE,
@@ -510,12 +550,16 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
         prepare_run_directory,
         write_json_atomic,
     )
+    from .drape_explicit_restart import ExplicitDrapeCheckpointer, restore_explicit_drape
     from .drape_runner import _gather_cells, _plots, drape_summary
     from .explicit_run import ENERGY_FILE
 
-    if restart:
-        raise InputError("--restart", "not available for the explicit drape: must be left out")
-    run_dir = prepare_run_directory(out, comm, restart=False)
+    resume_from = None
+    if restart:  # a checkpoint of the same case, or one line and nothing written
+        from .restart import check_restart
+
+        resume_from = check_restart(out, case, comm)
+    run_dir = prepare_run_directory(out, comm, restart=restart)
     try:
         t_setup = time.perf_counter()
         xrun = ExplicitDrape(case, comm)
@@ -524,16 +568,29 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
         discard_if_empty(run_dir, run_dir.created, comm)
         raise
     run = xrun.drape
+    resume = None
+    fields_dir = Path(run_dir) / "fields"
+    if resume_from is not None:
+        from .restart import reset_history
+
+        resume = restore_explicit_drape(xrun, *resume_from)
+        extra = {ENERGY_FILE: (DRAPE_ENERGY_COLUMNS, resume.energy)}
+        reset_history(run_dir, HISTORY_COLUMNS, resume.history, comm, extra=extra)
+        fields_dir = fields_dir / f"restart-step{resume.step:06d}"
     shear = fem.Function(run.angle.function_space, name="shear_angle")
-    frames: list[dict] = []
+    frames: list[dict] = list(resume.frames) if resume is not None else []
+    energy_rows: list[dict] = list(resume.energy) if resume is not None else []
     out_cfg = case.output
     writer = None
     if out_cfg.fields:
         from ..post.fields import FieldWriter
 
         writer = FieldWriter(
-            comm, Path(run_dir) / "fields", [run.system.u], [run.angle, shear], out_cfg.field_format
+            comm, fields_dir, [run.system.u], [run.angle, shear], out_cfg.field_format
         )
+    checkpointer = ExplicitDrapeCheckpointer(
+        run_dir, out_cfg.checkpoint_every, case_to_dict(case), comm, frames, energy_rows
+    )
     with (
         HistoryWriter(Path(run_dir) / HISTORY_FILE, HISTORY_COLUMNS, comm) as history,
         HistoryWriter(Path(run_dir) / ENERGY_FILE, DRAPE_ENERGY_COLUMNS, comm) as energy,
@@ -556,13 +613,23 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
             if on_step is not None:
                 on_step(row, milestone, None)
 
+        def energy_done(record):
+            energy.append(record)
+            energy_rows.append(record)
+
         try:
-            outcome = xrun.run(on_step=step_done, on_energy=energy.append)
+            outcome = xrun.run(
+                on_step=step_done, on_energy=energy_done, resume=resume, checkpoint=checkpointer
+            )
         finally:
             if writer is not None:
                 writer.close()
     summary = drape_summary(run, outcome, t_setup)
-    summary.update(newton_iterations=0, explicit=xrun.summary(outcome))
+    summary.update(
+        newton_iterations=0,
+        restarted_from_step=resume.step if resume is not None else None,
+        explicit=xrun.summary(outcome),
+    )
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
     if out_cfg.plots and comm.rank == 0 and outcome.history:
         _plots(run, outcome, frames, Path(run_dir))

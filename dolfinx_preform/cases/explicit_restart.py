@@ -24,7 +24,8 @@ can restart it:
 The generic pieces (:func:`integrator_arrays`, :func:`restore_integrator`) take any
 :class:`~..solver.explicit.CentralDifference` on a coupled system: another explicit case
 adds its loop state to the meta data and calls them the way
-:class:`ExplicitCheckpointer` and :func:`restore_explicit` do for the bias case. Units:
+:class:`ExplicitCheckpointer` and :func:`restore_explicit` do for the bias case (the
+explicit drape: :mod:`.drape_explicit_restart`). Units:
 in, lbf, s, psi, lbf·in.
 """
 
@@ -125,9 +126,10 @@ def integrator_arrays(integ) -> tuple[dict, dict, dict]:
     return keys, arrays, {"integrator": meta}
 
 
-def restore_integrator(integ, checkpoint: Path, meta: dict) -> None:
+def restore_integrator(integ, checkpoint: Path, meta: dict) -> bool:
     """Put the checkpoint's integrator and medium state into ``integ`` (instead of
-    ``integ.start()``). Collective."""
+    ``integ.start()``); returns whether the partition is the checkpoint's (then a
+    caller's per-rank sums may be put back rank by rank). Collective."""
     keys = _keys(integ)
     if ("tow_node" in keys) != ("selective" in meta["integrator"]):
         raise InputError("explicit.mass", "differs from the checkpointed run's: must be the same")
@@ -159,6 +161,7 @@ def restore_integrator(integ, checkpoint: Path, meta: dict) -> None:
         mass._assemble()
         integ.op._factorise()
     integ.system.store(integ.x)
+    return same
 
 
 def energy_rows(trace: dict) -> list[dict]:
