@@ -9,7 +9,7 @@ each interior edge e of the quad mesh:
 
     Π_b = Σ_e ∫_e ½ D |n⁺ − n⁻|² / h̄ ds,
 
-with n± the unit normals of the two deformed quads at the edge's midpoint (cross
+with n± the unit normals of the two deformed quads at the edge's quadrature points (cross
 product of the deformed covariant base vectors, oriented by the reference normal) and h̄
 the mean of the two quads' sides (their diameter / √2: square cells). |n⁺ − n⁻|² =
 4 sin²(θ/2) ≈ θ² for the hinge angle θ. On a square grid bent into a cylinder of radius R
@@ -42,10 +42,11 @@ class HingeBending:
         positive("medium.bending_stiffness", D, "lbf·in")
         self.mesh = mesh
         self.D = fem.Constant(mesh, float(D))
-        # one point per edge, its midpoint: exact for flat quads (the cylinder test) and
-        # half the Jacobian's cost of two points (158 against 298 ms on the thesis blank,
-        # measured on a loaded machine)
-        self.dS = ufl.Measure("dS", domain=mesh, metadata={"quadrature_degree": 1})
+        # two Gauss points per edge: one (the midpoint) halves the Jacobian's cost (158
+        # against 298 ms on the thesis blank, loaded machine) but leaves the warping of the
+        # bilinear quads unchecked, and the drape to 0.3 in then took 932 Newton
+        # iterations against 466 with two points (D = 1e-5 lbf·in; benchmarks/drape.py)
+        self.dS = ufl.Measure("dS", domain=mesh, metadata={"quadrature_degree": 2})
 
     def _normal(self, u):
         J = ufl.Jacobian(self.mesh)  # 3 × 2 reference covariant base vectors
