@@ -3,9 +3,11 @@
 Defaults (``DEFAULT_OPTIONS``): Newton with a basic (full-step) line search, direct
 solve with MUMPS LU on the system without its Dirichlet rows (PCREDISTRIBUTE), absolute
 and relative residual tolerances, divergence test off
-(the first MIP iterate may raise the residual). Every option can be overridden by the
-caller (``options``) and from the PETSc command line / environment under the solver's
-unique prefix (``preform_<n>_``). The converged reason is always checked, never asserted.
+(the first MIP iterate may raise the residual). A system may bring its own defaults
+(``system.newton_defaults``: the sliding-tow system turns the divergence test on). Every
+option can be overridden by the caller (``options``) and from the PETSc command line /
+environment under the solver's unique prefix (``preform_<n>_``). The converged reason
+is always checked, never asserted.
 """
 
 from __future__ import annotations
@@ -98,8 +100,9 @@ class NewtonSolver:
 
     Args:
         system: provides ``residual(snes, x, F)``, ``jacobian(snes, x, J, P)``, ``F``, ``J``.
-        options: PETSc options merged over ``DEFAULT_OPTIONS`` (keys without prefix); a
-            value ``None`` removes a default option.
+        options: PETSc options merged over ``DEFAULT_OPTIONS`` and the system's
+            ``newton_defaults`` (keys without prefix); a value ``None`` removes a default
+            option.
         prefix: options prefix; a unique ``preform_<n>_`` by default.
     """
 
@@ -107,7 +110,9 @@ class NewtonSolver:
         self.system = system
         comm = system.Vs.mesh.comm
         self.prefix = prefix or f"preform_{next(_counter)}_"
-        merged = {**DEFAULT_OPTIONS, **(options or {})}
+        # a system may bring its own defaults (``system.newton_defaults``); the caller's
+        # options win over them
+        merged = {**DEFAULT_OPTIONS, **getattr(system, "newton_defaults", {}), **(options or {})}
         self.options = {k: v for k, v in merged.items() if v is not None}
         opts = PETSc.Options()
         for k, v in self.options.items():

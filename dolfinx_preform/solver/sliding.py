@@ -25,7 +25,15 @@ that far from the rigid-tie limit, to first order); doubling it makes Newton fai
 Unknowns per rank: [membrane dofs owned | tow dofs owned]. Residual and Jacobian:
 
     F_s = F_s^membrane + Pᵀ R_w,    F_t = R_t,
-    J = [[J_s + Pᵀ K_ww P, Pᵀ K_wt], [K_tw P, K_tt]]   (assembled as MatNest → AIJ).
+    J = [[J_s + Pᵀ K_ww P, Pᵀ K_wt], [K_tw P, K_tt]],
+
+assembled straight into one AIJ matrix: the first assembly builds it from a MatNest of
+the blocks (that fixes its sparsity), later ones add each block form into its local
+submatrix through a local-to-global map that sends the w dofs to the membrane rows and
+columns P joins them to; the sparsity and hence MUMPS' symbolic analysis stay the same.
+On the h/2 bias mesh at two ranks (benchmarks/sliding_linear.py, shared 2-core machine):
+0.27 s per Jacobian against 0.41 s with the products with P and the MatNest → AIJ
+conversion on every assembly, the entries the same to 3e-20 relative.
 
 Units: lbf, in.
 """
@@ -33,6 +41,7 @@ Units: lbf, in.
 from __future__ import annotations
 
 import time
+from typing import ClassVar
 
 import numpy as np
 import ufl
@@ -46,6 +55,7 @@ from .system import JIT_OPTIONS, Dirichlet
 from petsc4py import PETSc  # isort: skip
 import dolfinx.fem as fem  # isort: skip
 import dolfinx.fem.petsc as fem_petsc  # isort: skip
+from dolfinx import cpp as _cpp  # isort: skip
 
 __all__ = ["DEFAULT_K_SLIDE", "SlidingSystem"]
 
@@ -61,6 +71,16 @@ class SlidingSystem:
     Same interface as :class:`.system.CoupledSystem` (residual, jacobian, create_vector,
     store, set_dirichlet, apply_bc_values, reaction), with tow Dirichlet conditions too.
     """
+
+    #: Newton options of this system over :data:`.newton.DEFAULT_OPTIONS`: a divergence
+    #: test (stop once the residual exceeds 10⁶ times its initial value). On the h/2 bias
+    #: mesh (benchmarks/scaling.py --refine 2, two ranks) the three failed attempts to 25 %
+    #: diverged, the residual past 10⁶ times the initial by iteration 4-7 and 1e10-1e21
+    #: times by iteration 10, and each ran to the 30-iteration limit: 90 of 220; no
+    #: converged step's residual ever exceeded its initial value. With the test the failed
+    #: attempts stop after 16 iterations in all, the run takes 146 iterations, and every
+    #: converged step is the same (to 1e-9, the scatter between two runs of the same code).
+    newton_defaults: ClassVar[dict[str, object]] = {"snes_divergence_tolerance": 1e6}
 
     def __init__(self, preform, medium_factory, tow_section, mip=True, k_normal=None, k_slide=None):
         from ..materials.tow import TowLaw
@@ -109,7 +129,7 @@ class SlidingSystem:
         self.Fs = compat.create_vector(self.Vs, self.Fs_form)
         self.Rt = compat.create_vector(self.Vt, self.Rt_form)
         self.Rw = compat.create_vector(self.Vt, self.Rw_form)
-        self.Js = fem_petsc.create_matrix(self.Js_form)
+        self.Js = fem_petsc.create_matrix(self.Js_form)  # (first assembly only)
         self.K = {
             k: fem_petsc.create_matrix(f)
             for k, f in (
@@ -126,7 +146,6 @@ class SlidingSystem:
         self.is_t = PETSc.IS().createStride(self.nt, first=offset + self.ns, step=1, comm=comm)
         self._offset = offset
         self.F = PETSc.Vec().createMPI((self.ns + self.nt, PETSc.DETERMINE), comm=comm)
-        self._blocks = None
         self.J = None
         self._assemble_blocks()  # first assembly fixes the sparsity of J
         self.n_owned = self.ns
@@ -205,6 +224,9 @@ class SlidingSystem:
         self.timers["residual"] += time.perf_counter() - t0
 
     def _assemble_blocks(self):
+        """The first assembly: the blocks, Pᵀ K_ww P and the products with P, joined in a
+        MatNest and converted to AIJ; it fixes the sparsity of J. The blocks are then
+        dropped: later assemblies go straight into J (:meth:`_assemble_monolithic`)."""
         self.Js.zeroEntries()
         fem_petsc.assemble_matrix(self.Js, self.Js_form)
         self.Js.assemble()
@@ -219,34 +241,90 @@ class SlidingSystem:
             fem_petsc.assemble_matrix(K, form)
             K.assemble()
         P = self.P
-        if self._blocks is None:
-            self._PtKP = self.K["ww"].ptap(P)
-            self._PtKwt = P.transposeMatMult(self.K["wt"])
-            self._KtwP = self.K["tw"].matMult(P)
-        else:
-            self.K["ww"].ptap(P, result=self._PtKP)
-            P.transposeMatMult(self.K["wt"], result=self._PtKwt)
-            self.K["tw"].matMult(P, result=self._KtwP)
-        self.Js.axpy(1.0, self._PtKP, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        if self._blocks is None:
-            self._blocks = PETSc.Mat().createNest(
-                [[self.Js, self._PtKwt], [self._KtwP, self.K["tt"]]],
-                isrows=[self.is_s, self.is_t],
-                iscols=[self.is_s, self.is_t],
-                comm=self.preform.comm,
+        PtKP = self.K["ww"].ptap(P)
+        PtKwt = P.transposeMatMult(self.K["wt"])
+        KtwP = self.K["tw"].matMult(P)
+        self.Js.axpy(1.0, PtKP, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        nest = PETSc.Mat().createNest(
+            [[self.Js, PtKwt], [KtwP, self.K["tt"]]],
+            isrows=[self.is_s, self.is_t],
+            iscols=[self.is_s, self.is_t],
+            comm=self.preform.comm,
+        )
+        # (convert() without ``out`` would convert the nest itself, in place)
+        self.J = nest.convert("aij", out=PETSc.Mat())
+        for m in (nest, PtKP, PtKwt, KtwP, self.Js, *self.K.values()):
+            m.destroy()
+        del self.Js, self.K
+        self._setup_monolithic()
+
+    def _setup_monolithic(self):
+        """Local-to-global map of J over three local index spaces, [membrane dofs | tow
+        dofs | membrane dofs at the tows (w)], owned and ghost dofs each: a block form
+        assembled into J's local submatrix of its (row, column) spaces adds its entries
+        at their places in J, the w rows and columns where P puts them (P has one 1 per
+        row: Pᵀ K P is a relabelling of K's entries). Same sums as the MatNest → AIJ
+        path, without the products with P or the conversion."""
+        comm = self.preform.comm
+
+        def numbered(V, first):
+            f = fem.Function(V)
+            n = 3 * V.dofmap.index_map.size_local
+            f.x.array[:n] = first + np.arange(n, dtype=np.float64)
+            f.x.scatter_forward()
+            return f
+
+        # global rows of J as exact floats (< 2**53) carried by ghosted vectors
+        fs = numbered(self.Vs, self._offset)
+        ft = numbered(self.Vt, self._offset + self.ns)
+        fw = fem.Function(self.Vt)
+        self.P.mult(fs.x.petsc_vec, fw.x.petsc_vec)
+        fw.x.scatter_forward()
+        glob = [np.rint(f.x.array).astype(PETSc.IntType) for f in (fs, ft, fw)]
+        lgmap = PETSc.LGMap().create(np.concatenate(glob), bsize=1, comm=comm)
+        self.J.setLGMap(lgmap, lgmap)
+        starts = np.cumsum([0] + [len(g) for g in glob])
+        s, t, w = (
+            PETSc.IS().createStride(len(g), first=int(a), step=1, comm=MPI.COMM_SELF)
+            for g, a in zip(glob, starts[:-1], strict=True)
+        )
+        self._local_blocks = [
+            (self.Js_form, s, s),
+            (self.Kww_form, w, w),
+            (self.Kwt_form, w, t),
+            (self.Ktw_form, t, w),
+            (self.Ktt_form, t, t),
+        ]
+        # every later entry must fall in the first assembly's sparsity (an error if not:
+        # a changed pattern would also make MUMPS redo its analysis)
+        self.J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        # the tow and membrane meshes are partitioned independently: many w entries
+        # belong to the other rank's rows, always the same ones (PETSc then keeps the
+        # stash's communication pattern between assemblies)
+        self.J.setOption(PETSc.Mat.Option.SUBSET_OFF_PROC_ENTRIES, True)
+
+    def _assemble_monolithic(self):
+        J = self.J
+        J.zeroEntries()
+        for form, rows, cols in self._local_blocks:
+            sub = J.getLocalSubMatrix(rows, cols)
+            _cpp.fem.petsc.assemble_matrix(
+                sub,
+                form._cpp_object,
+                fem.pack_constants(form),
+                fem.pack_coefficients(form),
+                [],
+                True,
             )
-            # (convert() without ``out`` would convert the nest itself, in place)
-            self.J = self._blocks.convert("aij", out=PETSc.Mat())
-        else:
-            self._blocks.assemble()
-            self._blocks.convert("aij", out=self.J)
+            J.restoreLocalSubMatrix(rows, cols, sub)
+        J.assemble()
 
     def jacobian(self, snes, x, J, Jp):
         t0 = time.perf_counter()
         self.counts["jacobian"] += 1
         self.store(x)
         self.tow.update_tangent_force()
-        self._assemble_blocks()
+        self._assemble_monolithic()
         J.zeroRowsColumns(self._bc_rows_global, diag=1.0)
         self.timers["jacobian"] += time.perf_counter() - t0
 
