@@ -70,6 +70,22 @@ def shared_facet_partitioner():
     return dolfinx.mesh.create_cell_partitioner(gm)
 
 
+def assemble_matrix_unrolled(A, form) -> None:
+    """Add the bilinear ``form`` into the PETSc matrix ``A`` through its local-to-global
+    map, blocked dofs unrolled (A may be a local submatrix of a monolithic matrix); no
+    Dirichlet rows. The packing helpers moved from ``dolfinx.cpp.fem`` (0.9) to
+    ``dolfinx.fem`` (0.10 on)."""
+    import dolfinx.cpp as _cpp
+    import dolfinx.fem as fem
+
+    if DOLFINX_VERSION >= (0, 10):
+        consts, coeffs = fem.pack_constants(form), fem.pack_coefficients(form)
+    else:
+        consts = _cpp.fem.pack_constants(form._cpp_object)
+        coeffs = _cpp.fem.pack_coefficients(form._cpp_object)
+    _cpp.fem.petsc.assemble_matrix(A, form._cpp_object, consts, coeffs, [], True)
+
+
 def geometry_dofmap(mesh) -> np.ndarray:
     """(num_cells, nodes_per_cell) geometry dofmap (``dofmaps[0]`` from 0.10 on)."""
     if DOLFINX_VERSION >= (0, 10):

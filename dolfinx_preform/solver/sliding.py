@@ -55,7 +55,6 @@ from .system import JIT_OPTIONS, Dirichlet
 from petsc4py import PETSc  # isort: skip
 import dolfinx.fem as fem  # isort: skip
 import dolfinx.fem.petsc as fem_petsc  # isort: skip
-from dolfinx import cpp as _cpp  # isort: skip
 
 __all__ = ["DEFAULT_K_SLIDE", "SlidingSystem"]
 
@@ -308,14 +307,7 @@ class SlidingSystem:
         J.zeroEntries()
         for form, rows, cols in self._local_blocks:
             sub = J.getLocalSubMatrix(rows, cols)
-            _cpp.fem.petsc.assemble_matrix(
-                sub,
-                form._cpp_object,
-                fem.pack_constants(form),
-                fem.pack_coefficients(form),
-                [],
-                True,
-            )
+            compat.assemble_matrix_unrolled(sub, form)
             J.restoreLocalSubMatrix(rows, cols, sub)
         J.assemble()
 
