@@ -698,7 +698,8 @@ class ExplicitConfig(_Model):
     )
     target_step: float = _real(
         0.0,
-        "time step sought by the selective or scaled mass, s (0: half the membrane's stable step)",
+        "time step sought by the selective or scaled mass, s (0: half the membrane's stable "
+        "step; sliding tows: 0.7 · safety · the tie's limit 2 √(ρ_f A / k_n))",
         ge=0,
     )
     safety: float = _real(0.9, "factor on the critical time step", gt=0, le=1)
@@ -750,12 +751,6 @@ class BiasExtensionCase(_Model):
     @model_validator(mode="after")
     def _thresholds(self) -> BiasExtensionCase:
         self.medium_parameters()  # angles against θ0 = mesh.fiber_angle
-        if self.solver.method == "explicit" and self.model.formulation != "thesis":
-            raise InputError(
-                "solver.method",
-                '"explicit" runs model.formulation = "thesis" only (the sliding tows have '
-                'no explicit mass yet): must be "implicit" with "sliding"',
-            )
         return self
 
     def medium_parameters(self) -> TransitionMediumParameters:

@@ -16,13 +16,15 @@ the command, the package version, the date, the case (its ``--set`` overrides an
 resolved ``[explicit]`` section), the outcome, and one ``# provenance: {...}`` line with
 the same as JSON (:func:`read_reference` returns it).
 
-The references run the thesis formulation (``model.formulation = "thesis"``) to its
+Two references run the thesis formulation (``model.formulation = "thesis"``) to its
 kinematic limit: requested to 30 %, it stops where a quad turns non-convex, at 24.7 % on
 the cell-2/3 specimen and 21.2 % on cell 1/3 (the thesis mesh, cell 1/6, stops at
-19.3 %; the sliding formulation, which goes further, has no explicit mass yet). The
-implicit run of the same case stops within 0.1 % of elongation of it; the comparison is
-over the common range, and the implicit run uses its default load steps
-(:data:`IMPLICIT_STEPS`).
+19.3 %). The implicit run of the same case stops within 0.1 % of elongation of it; the
+comparison is over the common range, and the implicit run uses its default load steps
+(:data:`IMPLICIT_STEPS`). The third, ``bias_extension_sliding_cell_2_3``, runs the
+sliding tows (``model.formulation = "sliding"``, :mod:`.solver.explicit_sliding`) to 26 %
+(status ``completed``: every quad stays convex), past the issue's 25 %; its settings and
+their convergence study: :data:`SLIDING_SETTINGS`.
 
 The explicit settings (loading time twice the quasi-static estimate, selective tow mass at
 half the default target step) come from the convergence study
@@ -98,6 +100,9 @@ class ReferenceCase:
     explicit: dict[str, object] = field(default_factory=dict)  # [explicit] overrides
     #: --set overrides of the implicit run compared with it (its load steps)
     implicit: dict[str, object] = field(default_factory=lambda: dict(IMPLICIT_STEPS))
+    #: how the explicit run must end: "limit" (the thesis formulation's kinematic limit)
+    #: or "completed" (the sliding tows reach loading.max_elongation)
+    status: str = "limit"
 
     def overrides(self, explicit: bool) -> list[str]:
         """The case's overrides; with ``explicit``, the explicit run's settings too."""
@@ -125,6 +130,14 @@ def _settings(loading_time: float, target_step: float) -> dict[str, object]:
     return {"loading_time": loading_time, "target_step": target_step, "row_interval": 0.0025}
 
 
+#: The sliding reference (solver/explicit_sliding.py): loading time 3 s (twice the thesis
+#: formulation's estimate at cell 2/3; K / W_int at most 2.2 %), the default target step
+#: (0.7 · 0.9 of the tie's limit: 2.59e-5 s), the selective tow mass. Against it
+#: (benchmarks/explicit_sliding_convergence.py, results in benchmarks/results/) the force
+#: changes by at most 0.12 % (relative L2) and the angle by 0.024° when the loading time is
+#: halved or doubled, the step halved, or the physical lumped mass used instead.
+SLIDING_SETTINGS = {"loading_time": 3.0, "target_step": 0.0, "row_interval": 0.0025}
+
 #: Loading times twice the quasi-static estimate (1.5 s · √((2/3) / cell): 3 s at 2/3,
 #: 4.243 s at 1/3) and target steps half the default (half the membrane's stable step:
 #: 2.100e-4 s at 2/3, 1.475e-4 s at 1/3, halved): see the module docstring.
@@ -144,6 +157,19 @@ REFERENCES: dict[str, ReferenceCase] = {
             "formulation, to its kinematic limit",
             {"mesh.cell": "1/3", "loading.max_elongation": 0.30, "solver.stage_rule": "path"},
             _settings(4.243, 7.4e-5),
+        ),
+        ReferenceCase(
+            "bias_extension_sliding_cell_2_3",
+            "bias extension 16 x 8 in, cell 2/3 in (288 shells + 288 trusses), sliding "
+            "tows, to 26 % elongation",
+            {
+                "mesh.cell": "2/3",
+                "loading.max_elongation": 0.26,
+                "solver.stage_rule": "path",
+                "model.formulation": "sliding",
+            },
+            SLIDING_SETTINGS,
+            status="completed",
         ),
     )
 }
@@ -275,7 +301,7 @@ def generate(ref: ReferenceCase, directory: Path, argv: list[str], comm=None) ->
     comm = comm or MPI.COMM_WORLD
     case = ref.load(explicit=True)
     out = explicit_case(case, comm).run()
-    if out.status != "limit" or not out.quasi_static:
+    if out.status != ref.status or not out.quasi_static:
         raise RuntimeError(
             f"{ref.name}: {out.status}: {out.reason} (K/W {out.max_kinetic_ratio:.3g})"
         )

@@ -25,6 +25,11 @@ elongation (0.5 % by default); the time step is shortened to land on each. ``for
 the internal force at the clamp x = L (as in the implicit run: the inertia of the clamp
 nodes is not in it).
 
+With ``model.formulation = "sliding"`` the unknowns are the sliding system's
+[membrane | tows] and the mass, the stable step (with the tie's) and the default target
+step come from :mod:`..solver.explicit_sliding` (:func:`~..solver.explicit_sliding.sliding_setup`);
+the rest (ramp, rows, checks, energies, restart) is the same.
+
 Every ``check_every`` steps (a multiple of ``commit_every``, so the medium's history is
 committed there) the state is checked: non-finite values stop the run with status
 ``failed``; a quad turned non-convex, or a quadrature point below
@@ -239,24 +244,31 @@ class ExplicitBiasExtension:
             loading_time = quasi_static_loading_time(self.spec)
         self.ramp = SmoothRamp(case.loading.max_elongation, loading_time)
         self.safety = safety
-        physical = lumped_mass(self.system, self.densities)
-        self.physical_step: StableStep = stable_time_step(
-            self.system, physical, self.densities, safety
-        )
-        mass = physical
-        if mass_scaling == "auto":
-            mass_scaling = AUTO_TARGET * self.physical_step.membrane
-        if selective_mass == "auto":
-            selective_mass = AUTO_TARGET * self.physical_step.membrane
-        targets = [t for t in (mass_scaling, selective_mass) if t is not None]
-        if mass_scaling is not None:
-            mass = mass_scale(self.system, mass, mass_scaling, self.densities, safety)
-        if selective_mass is not None:
-            mass = SelectiveMass(self.system, mass, selective_mass, self.densities, safety)
-        self.mass = mass
-        self.stable = stable_time_step(self.system, mass, self.densities, safety)
+        if self.implicit.sliding:  # the sliding tows: their own dofs and mass, the tie
+            from ..solver.explicit_sliding import sliding_setup
+
+            setup = sliding_setup(self.system, self.densities, safety, mass_scaling, selective_mass)
+            self._stable_time_step, self.physical_step, self.mass, integrator, targets = setup
+        else:
+            self._stable_time_step, integrator = stable_time_step, CentralDifference
+            physical = lumped_mass(self.system, self.densities)
+            self.physical_step: StableStep = stable_time_step(
+                self.system, physical, self.densities, safety
+            )
+            mass = physical
+            if mass_scaling == "auto":
+                mass_scaling = AUTO_TARGET * self.physical_step.membrane
+            if selective_mass == "auto":
+                selective_mass = AUTO_TARGET * self.physical_step.membrane
+            if mass_scaling is not None:
+                mass = mass_scale(self.system, mass, mass_scaling, self.densities, safety)
+            if selective_mass is not None:
+                mass = SelectiveMass(self.system, mass, selective_mass, self.densities, safety)
+            self.mass = mass
+            targets = [t for t in (mass_scaling, selective_mass) if t is not None]
+        self.stable = self._stable_time_step(self.system, self.mass, self.densities, safety)
         self.dt = min([self.stable.dt, *map(float, targets)])
-        self.integrator = CentralDifference(
+        self.integrator = integrator(
             self.system,
             self.mass,
             self.ramp,
@@ -299,8 +311,11 @@ class ExplicitBiasExtension:
         """Back to a checked state: displacement and the medium's committed history."""
         sys_ = self.system
         self.integrator.x.array[:] = snap.u
-        self.integrator.x.copy(sys_.u.x.petsc_vec)
-        sys_.u.x.scatter_forward()
+        if self.implicit.sliding:  # [membrane | tows]
+            sys_.store(self.integrator.x)
+        else:
+            self.integrator.x.copy(sys_.u.x.petsc_vec)
+            sys_.u.x.scatter_forward()
         sys_.medium.restore(snap.history)
 
     def _row(self, t: float, steps: int, energies: Energies, wall: float) -> dict:
@@ -331,7 +346,9 @@ class ExplicitBiasExtension:
         """The nominal step, lowered if the membrane's step at the current state
         (compressed quads stiffen, :func:`~..solver.explicit.compression_factor`) is
         shorter. Collective."""
-        now = stable_time_step(self.system, self.mass, self.densities, self.safety, current=True)
+        now = self._stable_time_step(
+            self.system, self.mass, self.densities, self.safety, current=True
+        )
         return min(self.dt, now.dt)
 
     def run(self, on_step=None, on_energy=None, *, resume=None, checkpoint=None) -> ExplicitOutcome:

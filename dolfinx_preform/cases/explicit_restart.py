@@ -12,6 +12,9 @@ can restart it:
   count, the selective mass's refresh interval and next refresh, the initial kinetic
   energy and the energy accumulators (work of the internal and external forces, damping;
   lbf·in; per rank, summed onto rank 0 when the partition changes);
+* with the sliding tows (:mod:`..solver.explicit_sliding`, ``meta.json`` says
+  ``sliding``): the same five arrays of the tows' own unknowns, per tow node
+  (``explicit.x_t`` ...);
 * with the selective mass (:class:`~..solver.explicit.SelectiveMass`): the displacement
   that sets its direction, per tow node, its largest lag and update count (the mass is
   re-assembled and refactorised from them);
@@ -78,12 +81,22 @@ class ExplicitLoopState:
     frames: list[dict] = field(default_factory=list)
 
 
+def _sliding(integ) -> bool:
+    """Does the integrator run the sliding system (unknowns [membrane | tows])?"""
+    return integ.n != integ.system.n_owned
+
+
 def _keys(integ) -> dict[str, np.ndarray]:
     sys_ = integ.system
     keys = {"node": node_keys(sys_.Vs), "qp": qp_keys(sys_.medium)}
-    if hasattr(integ.op, "refresh"):  # selective mass: its direction on the tow nodes
+    # selective mass: its direction on the tow nodes; sliding tows: their own unknowns
+    if hasattr(integ.op, "refresh") or _sliding(integ):
         keys["tow_node"] = node_keys(sys_.Vt)
     return keys
+
+
+#: The integrator's arrays (explicit.x, .v, .a, .f, .r; the sliding tows' part with "_t").
+_STATE = ("x", "v", "a", "f", "r")
 
 
 def integrator_arrays(integ) -> tuple[dict, dict, dict]:
@@ -94,17 +107,17 @@ def integrator_arrays(integ) -> tuple[dict, dict, dict]:
     nodes = len(keys["node"])
     r = np.zeros(integ.n)
     r[integ.pdofs] = integ._r
-
-    def blocks(a) -> np.ndarray:
-        return np.asarray(a, dtype=float).reshape(nodes, 3).copy()
-
+    state = dict(zip(_STATE, (integ.x.array_r, integ.v, integ.a, integ.f, r), strict=True))
+    ns = 3 * nodes
     arrays = {
-        "explicit.x": ("node", blocks(integ.x.array_r)),
-        "explicit.v": ("node", blocks(integ.v)),
-        "explicit.a": ("node", blocks(integ.a)),
-        "explicit.f": ("node", blocks(integ.f)),
-        "explicit.r": ("node", blocks(r)),
+        f"explicit.{k}": ("node", np.asarray(a[:ns], dtype=float).reshape(nodes, 3).copy())
+        for k, a in state.items()
     }
+    if _sliding(integ):  # the tows' own unknowns, per tow node
+        n_t = len(keys["tow_node"])
+        for k, a in state.items():
+            part = np.asarray(a[ns:], dtype=float).reshape(n_t, 3).copy()
+            arrays[f"explicit.{k}_t"] = ("tow_node", part)
     arrays.update({k: ("qp", v) for k, v in medium_arrays(integ.system.medium).items()})
     meta = {
         "t": integ.t,
@@ -114,7 +127,9 @@ def integrator_arrays(integ) -> tuple[dict, dict, dict]:
         "kinetic0": integ._kinetic0,
         "local_sums": [list(map(float, s)) for s in integ.comm.allgather(integ._local)],
     }
-    if "tow_node" in keys:
+    if _sliding(integ):
+        meta["sliding"] = True
+    if hasattr(integ.op, "refresh"):
         mass = integ.mass
         n_t = len(keys["tow_node"])
         arrays["explicit.u_dir"] = (
@@ -129,17 +144,27 @@ def restore_integrator(integ, checkpoint: Path, meta: dict) -> None:
     """Put the checkpoint's integrator and medium state into ``integ`` (instead of
     ``integ.start()``). Collective."""
     keys = _keys(integ)
-    if ("tow_node" in keys) != ("selective" in meta["integrator"]):
+    if hasattr(integ.op, "refresh") != ("selective" in meta["integrator"]):
         raise InputError("explicit.mass", "differs from the checkpointed run's: must be the same")
+    sliding = _sliding(integ)
+    if sliding != bool(meta["integrator"].get("sliding", False)):
+        raise InputError(
+            "model.formulation", "differs from the checkpointed run's: must be the same"
+        )
     arrays, same = read_arrays(checkpoint, meta, integ.comm, keys)
     same = same and integ.comm.size == int(meta["ranks"])
     m = meta["integrator"]
-    integ.x.array[:] = arrays["explicit.x"].ravel()
-    integ.v = arrays["explicit.v"].ravel().copy()
-    integ.a = arrays["explicit.a"].ravel().copy()
+
+    def state(k: str) -> np.ndarray:
+        a = arrays[f"explicit.{k}"].ravel()
+        return np.concatenate([a, arrays[f"explicit.{k}_t"].ravel()]) if sliding else a
+
+    integ.x.array[:] = state("x")
+    integ.v = state("v").copy()
+    integ.a = state("a").copy()
     integ._k = 0
-    integ._F[0].array[:] = arrays["explicit.f"].ravel()
-    integ._r = arrays["explicit.r"].ravel()[integ.pdofs].copy()
+    integ._F[0].array[:] = state("f")
+    integ._r = state("r")[integ.pdofs].copy()
     integ.t, integ.steps = float(m["t"]), int(m["steps"])
     integ._interval, integ._next_refresh = int(m["interval"]), int(m["next_refresh"])
     integ._kinetic0 = float(m["kinetic0"])
@@ -149,7 +174,7 @@ def restore_integrator(integ, checkpoint: Path, meta: dict) -> None:
     else:  # another partition: the totals on rank 0
         integ._local[:] = sums.sum(axis=0) if integ.comm.rank == 0 else 0.0
     restore_medium(integ.system.medium, arrays)
-    if "tow_node" in keys:
+    if hasattr(integ.op, "refresh"):
         mass = integ.mass
         n_t = len(keys["tow_node"])
         mass.u_dir.x.array[: 3 * n_t] = arrays["explicit.u_dir"].ravel()

@@ -98,6 +98,10 @@ velocity). Balance: W_ext = W_int + (K − K₀) + D up to the scheme's O(dt²) 
 leapfrog conserves ½ v₋ᵀ M v₊ + U exactly for a linear system,
 :meth:`CentralDifference.staggered_kinetic_energy`).
 
+The sliding-tow system (tows with their own unknowns, tied to the membrane) has its own
+mass, tie-aware stable step and membrane mass scaling in :mod:`.explicit_sliding`, on this
+integrator.
+
 Units: inch, lbf, s, psi; mass lbf·s²/in.
 """
 
@@ -941,24 +945,11 @@ class CentralDifference:
         self.alpha = float(damping)
         self.commit_every = int(commit_every)
         self.comm = system.Vs.mesh.comm
-        n = system.n_owned
+        n, self.pdofs, self.p_offset, self.p_rate = self._layout(system)
         self.n = n
-        # prescribed owned dofs: first occurrence wins, as in CoupledSystem.set_dirichlet
-        bcs = system.bcs
-        if bcs:
-            dofs = np.concatenate([b.dofs for b in bcs])
-            dofs, first = np.unique(dofs, return_index=True)
-            offset = np.concatenate([b.offset for b in bcs])[first]
-            rate = np.concatenate([b.rate for b in bcs])[first]
-            owned = dofs < n
-            self.pdofs = dofs[owned].astype(np.int64)
-            self.p_offset, self.p_rate = offset[owned], rate[owned]
-        else:
-            self.pdofs = np.empty(0, np.int64)
-            self.p_offset = self.p_rate = np.empty(0)
         self.op = mass.operator(self.pdofs, self.p_rate)
         self.free = self.op.free
-        self.x = system.u.x.petsc_vec.duplicate()
+        self.x = self._unknowns(system)
         self._F = [self.x.duplicate(), self.x.duplicate()]
         self._k = 0  # index of the current force vector
         self.v = np.zeros(n)
@@ -968,6 +959,27 @@ class CentralDifference:
         self._local = np.zeros(3)  # W_int, W_ext, D (local sums)
         self._kinetic0 = 0.0
         self._r = np.zeros(len(self.pdofs))
+
+    # -- layout of the unknowns (a subclass integrates another system) ---------------
+    @staticmethod
+    def _layout(system) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """(owned unknowns, prescribed owned dofs, their offsets, their rates)."""
+        n = system.n_owned
+        # prescribed owned dofs: first occurrence wins, as in CoupledSystem.set_dirichlet
+        bcs = system.bcs
+        if not bcs:
+            return n, np.empty(0, np.int64), np.empty(0), np.empty(0)
+        dofs = np.concatenate([b.dofs for b in bcs])
+        dofs, first = np.unique(dofs, return_index=True)
+        offset = np.concatenate([b.offset for b in bcs])[first]
+        rate = np.concatenate([b.rate for b in bcs])[first]
+        owned = dofs < n
+        return n, dofs[owned].astype(np.int64), offset[owned], rate[owned]
+
+    @staticmethod
+    def _unknowns(system) -> PETSc.Vec:
+        """A PETSc vector of the system's unknowns (owned layout)."""
+        return system.u.x.petsc_vec.duplicate()
 
     # -- state -----------------------------------------------------------------------
     @property

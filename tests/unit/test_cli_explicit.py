@@ -87,7 +87,6 @@ def test_a_run_that_is_not_quasi_static_fails_and_keeps_its_files(shared_tmp, ca
         (["--set", "explicit.max_kinetic_ratio=0"], "explicit.max_kinetic_ratio"),
         (["--set", "explicit.damping=-1"], "explicit.damping"),
         (["--set", "explicit.dt=1"], "explicit.dt"),
-        (["--set", "model.formulation=sliding"], "solver.method"),
         (["--solver", "verlet"], "preform run"),
     ],
 )

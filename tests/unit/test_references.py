@@ -73,7 +73,7 @@ def test_reference_files_carry_their_provenance(name):
     assert "# package version: " in text and "date: " in text
     for key in ("command", "package_version", "date", "case_overrides", "explicit", "status"):
         assert key in prov
-    assert prov["status"] == "limit" and prov["max_kinetic_ratio"] < 0.05
+    assert prov["status"] == REFERENCES[name].status and prov["max_kinetic_ratio"] < 0.05
     assert prov["case_overrides"] == REFERENCES[name].overrides(explicit=False)
     assert cols["elongation"][-1] == pytest.approx(prov["final_elongation"], rel=1e-12)
     assert np.all(np.diff(cols["elongation"]) > 0)
