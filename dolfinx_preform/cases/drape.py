@@ -38,7 +38,8 @@ Along a diagonal the path is 4.98 in against 4.24 in, with 1.41 in of overlap (t
 run along the diagonals, so this is where they must draw in). The axes have 1.06 in to
 find from draw-in and from extension by scissoring. Measured at cell 1/2 in: the edge
 midpoints are drawn 0.53 in at 1.79 in and pass the plates' inner edge at 2.104 in, in a
-dynamic slip with the kinetic energy growing to a third of the punch work.
+dynamic slip: the kinetic energy is 12 % of the punch work there, and a third of it at
+2.108 in, where Newton failed when the run went on.
 :meth:`Drape.holder_margin` measures how far the blank's edge still is from the opening,
 and a step that takes it inside ends the run with status ``limit``. Before this check
 the run went on until Newton failed.

@@ -151,6 +151,7 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
     work = last.get("punch_work", 0.0)
     max_pen = max((r["max_tool_penetration"] for r in outcome.history), default=0.0)
     counts = run.preform.counts()
+    bending = run.bending_energy()
     return {
         "case": case.case,
         "status": outcome.status,
@@ -164,8 +165,8 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "penetration_below_tow_thickness": bool(max_pen < case.tows.thickness),
         "contact_penalty_psi_per_in": run.penalty,
         "holder_margin": run.holder_margin(),
-        "bending_energy": run.bending_energy(),
-        "bending_energy_share": (run.bending_energy() / work) if work > 0 else None,
+        "bending_energy": bending,
+        "bending_energy_share": (bending / work) if work > 0 else None,
         "kinetic_energy_share": (last.get("kinetic_energy", 0.0) / work) if work > 0 else None,
         "dissipated_energy_share": (
             (last.get("dissipated_energy", 0.0) / work) if work > 0 else None
