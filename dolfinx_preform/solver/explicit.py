@@ -776,6 +776,50 @@ class _DiagonalOperator:
         pass
 
 
+class _ConstrainedCholesky:
+    """MUMPS Cholesky of a mass matrix with the global ``rows`` (and their columns)
+    replaced by the identity, and products with the unmodified matrix; on owned arrays.
+    Shared by the selective-mass operators of both formulations."""
+
+    def __init__(self, rows: np.ndarray):
+        self.rows = rows
+        self.ksp = self.M_mod = None
+        self.rhs = self.sol = self.tmp = None
+
+    def factorise(self, M: PETSc.Mat):
+        if self.ksp is not None:
+            for obj in (self.ksp, self.M_mod):
+                obj.destroy()
+        self.M_mod = M.duplicate(copy=True)
+        self.M_mod.zeroRowsColumns(self.rows, diag=1.0)
+        ksp = PETSc.KSP().create(M.getComm())
+        ksp.setOperators(self.M_mod)
+        ksp.setType("preonly")
+        pc = ksp.getPC()
+        pc.setType("cholesky")
+        pc.setFactorSolverType("mumps")
+        ksp.setUp()
+        self.ksp = ksp
+        if self.rhs is None:
+            self.rhs, self.sol = self.M_mod.createVecs()
+            self.tmp = M.createVecs()[0]
+
+    def solve(self) -> np.ndarray:
+        """The solution for the right-hand side in ``self.rhs`` (a read-only view)."""
+        self.ksp.solve(self.rhs, self.sol)
+        return self.sol.array_r
+
+    def times(self, M: PETSc.Mat, x: np.ndarray) -> np.ndarray:
+        """M x (M the unmodified matrix)."""
+        self.sol.array[:] = x
+        M.mult(self.sol, self.tmp)
+        return self.tmp.array_r.copy()
+
+    def destroy(self):
+        for obj in (self.ksp, self.M_mod, self.rhs, self.sol, self.tmp):
+            obj.destroy()
+
+
 class _SelectiveOperator:
     """M a = −f on the free dofs with a prescribed, by a Cholesky factorisation of M with
     the prescribed rows and columns replaced by the identity."""
@@ -792,32 +836,13 @@ class _SelectiveOperator:
         self.mass = mass
         self.free, self.pdofs, self.p_rate = free, pdofs, p_rate
         r0 = system.Vs.dofmap.index_map.local_range[0] * 3
-        self._rows = (pdofs + r0).astype(PETSc.IntType)
+        self._chol = _ConstrainedCholesky((pdofs + r0).astype(PETSc.IntType))
         self._e_rate = np.zeros(len(m))
         self._e_rate[pdofs] = p_rate
-        self.ksp = None
-        self.M_mod = None
-        self.rhs = self.sol = self.tmp = None
         self._factorise()
 
     def _factorise(self):
-        M = self.mass.matrix
-        if self.ksp is not None:
-            for obj in (self.ksp, self.M_mod):
-                obj.destroy()
-        self.M_mod = M.duplicate(copy=True)
-        self.M_mod.zeroRowsColumns(self._rows, diag=1.0)
-        ksp = PETSc.KSP().create(M.getComm())
-        ksp.setOperators(self.M_mod)
-        ksp.setType("preonly")
-        pc = ksp.getPC()
-        pc.setType("cholesky")
-        pc.setFactorSolverType("mumps")
-        ksp.setUp()
-        self.ksp = ksp
-        if self.rhs is None:
-            self.rhs, self.sol = self.M_mod.createVecs()
-            self.tmp = M.createVecs()[0]
+        self._chol.factorise(self.mass.matrix)
         self.w_rate = self.times(self._e_rate)  # M · (rate at the prescribed dofs)
 
     def refresh(self) -> float:
@@ -828,23 +853,19 @@ class _SelectiveOperator:
         return lag
 
     def accel(self, f: np.ndarray, ddlam: float) -> np.ndarray:
-        rhs = self.rhs.array
+        rhs = self._chol.rhs.array
         rhs[:] = -f - ddlam * self.w_rate
         rhs[self.pdofs] = ddlam * self.p_rate
-        self.ksp.solve(self.rhs, self.sol)
-        return self.sol.array_r.copy()
+        return self._chol.solve().copy()
 
     def times(self, x: np.ndarray) -> np.ndarray:
-        self.sol.array[:] = x
-        self.mass.matrix.mult(self.sol, self.tmp)
-        return self.tmp.array_r.copy()
+        return self._chol.times(self.mass.matrix, x)
 
     def reaction(self, a: np.ndarray, f: np.ndarray) -> np.ndarray:
         return self.times(a)[self.pdofs] + f[self.pdofs]
 
     def destroy(self):
-        for obj in (self.ksp, self.M_mod, self.rhs, self.sol, self.tmp):
-            obj.destroy()
+        self._chol.destroy()
 
 
 # --- the integrator -------------------------------------------------------------------

@@ -87,6 +87,7 @@ from .explicit import (
     SelectiveMass,
     StableStep,
     _assemble_lumped,
+    _ConstrainedCholesky,
     _DiagonalOperator,
     _membrane_cells,
     _membrane_steps,
@@ -511,32 +512,13 @@ class _SlidingSelectiveOperator:
         self.m_s = m[:ns].copy()
         self.minv_s = np.where(free[:ns], 1.0 / np.where(self.m_s > 0, self.m_s, 1.0), 0.0)
         r0 = system.Vt.dofmap.index_map.local_range[0] * 3
-        self._rows = (self.p_t + r0).astype(PETSc.IntType)
+        self._chol = _ConstrainedCholesky((self.p_t + r0).astype(PETSc.IntType))
         self._e_rate = np.zeros(len(m) - ns)
         self._e_rate[self.p_t] = self.rate_t
-        self.ksp = None
-        self.M_mod = None
-        self.rhs = self.sol = self.tmp = None
         self._factorise()
 
     def _factorise(self):
-        M = self.mass.matrix
-        if self.ksp is not None:
-            for obj in (self.ksp, self.M_mod):
-                obj.destroy()
-        self.M_mod = M.duplicate(copy=True)
-        self.M_mod.zeroRowsColumns(self._rows, diag=1.0)
-        ksp = PETSc.KSP().create(M.getComm())
-        ksp.setOperators(self.M_mod)
-        ksp.setType("preonly")
-        pc = ksp.getPC()
-        pc.setType("cholesky")
-        pc.setFactorSolverType("mumps")
-        ksp.setUp()
-        self.ksp = ksp
-        if self.rhs is None:
-            self.rhs, self.sol = self.M_mod.createVecs()
-            self.tmp = M.createVecs()[0]
+        self._chol.factorise(self.mass.matrix)
         self.w_rate = self._times_t(self._e_rate)
 
     def refresh(self) -> float:
@@ -545,20 +527,17 @@ class _SlidingSelectiveOperator:
         return lag
 
     def _times_t(self, x_t: np.ndarray) -> np.ndarray:
-        self.sol.array[:] = x_t
-        self.mass.matrix.mult(self.sol, self.tmp)
-        return self.tmp.array_r.copy()
+        return self._chol.times(self.mass.matrix, x_t)
 
     def accel(self, f: np.ndarray, ddlam: float) -> np.ndarray:
         ns = self.ns
         a = np.empty(len(f))
         a[:ns] = -self.minv_s * f[:ns]
         a[self.p_s] = ddlam * self.rate_s
-        rhs = self.rhs.array
+        rhs = self._chol.rhs.array
         rhs[:] = -f[ns:] - ddlam * self.w_rate
         rhs[self.p_t] = ddlam * self.rate_t
-        self.ksp.solve(self.rhs, self.sol)
-        a[ns:] = self.sol.array_r
+        a[ns:] = self._chol.solve()
         return a
 
     def times(self, x: np.ndarray) -> np.ndarray:
@@ -572,8 +551,7 @@ class _SlidingSelectiveOperator:
         return self.times(a)[self.pdofs] + f[self.pdofs]
 
     def destroy(self):
-        for obj in (self.ksp, self.M_mod, self.rhs, self.sol, self.tmp):
-            obj.destroy()
+        self._chol.destroy()
 
 
 # --- the integrator ---------------------------------------------------------------------
