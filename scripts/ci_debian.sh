@@ -72,7 +72,7 @@ print(f"versions=\"DOLFINx {dolfinx.__version__}, petsc4py {petsc4py.__version__
     : >/tmp/mpi.log
     # PREFORM_DEBIAN_MPI_BATCHES (";"-separated) chooses the batches; CI runs the
     # end-to-end cases (tests/regression) only, to stay near its 20 min
-    batches="${PREFORM_DEBIAN_MPI_BATCHES:-tests/regression/test_[a-e]*.py;tests/regression/test_[f-z]*.py;tests/unit/test_[ab]*.py;tests/unit/test_c*.py;tests/unit/test_[d-m]*.py;tests/unit/test_[n-r]*.py;tests/unit/test_[s-z]*.py}"
+    batches="${PREFORM_DEBIAN_MPI_BATCHES:-tests/regression/test_[a-d]*.py;tests/regression/test_e*.py;tests/regression/test_[f-z]*.py;tests/unit/test_[ab]*.py;tests/unit/test_c*.py;tests/unit/test_[d-m]*.py;tests/unit/test_[n-r]*.py;tests/unit/test_[s-z]*.py}"
     IFS=';' read -r -a batch_list <<<"$batches"
     for batch in "${batch_list[@]}"; do
       # shellcheck disable=SC2086  # the glob expands here, to a list of test files

@@ -130,9 +130,11 @@ run_tests() {
   # running the whole suite exhausts MPICH's 2048 context ids ("Too many communicators":
   # measured under mpiexec -n 2, and serially too once the suite passed ~700 tests).
   local batch
-  # (tests/regression in two halves since the explicit drape restart tests: exit 157 at
-  # np=2 four files into the single batch, each file passing on its own)
-  local -a groups=("tests/regression/test_[a-e]*.py" "tests/regression/test_[f-z]*.py"
+  # (tests/regression in three parts: at np=2 the single batch ended with exit 157 four
+  # files in, and tests/regression/test_[a-e]*.py failed one run in three with "PETSc
+  # error 101" in test_explicit_drape's first solve, each file passing on its own)
+  local -a groups=("tests/regression/test_[a-d]*.py" "tests/regression/test_e*.py"
+    "tests/regression/test_[f-z]*.py"
     "tests/unit/test_[ab]*.py" "tests/unit/test_c*.py"
     "tests/unit/test_[d-m]*.py" "tests/unit/test_[n-r]*.py" "tests/unit/test_[s-z]*.py")
   if [ $# -gt 0 ]; then  # the caller's own selection: one run each way
