@@ -185,6 +185,7 @@ def restore_integrator(integ, checkpoint: Path, meta: dict) -> bool:
         mass.updates = int(m["selective"]["updates"])
         mass._assemble()
         integ.op._factorise()
+        integ.mass_changed()
     integ.system.store(integ.x)
     return same
 

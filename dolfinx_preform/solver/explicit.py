@@ -92,10 +92,11 @@ for 5 steps, 4.5 % for 25).
 
 **Energies** (lbf·in), accumulated on each rank and reduced on request:
 internal W_int = Σ ½ (fₙ + fₙ₊₁) · Δu (work of the internal forces, all dofs), external
-W_ext = Σ ½ (rₙ + rₙ₊₁) · Δu at the prescribed dofs with the reaction r = M ü + f there,
-kinetic K = ½ vᵀ M v, damping D = Σ α (v̄ᵀ M Δu) on the free dofs (v̄ the step's mean
-velocity). Balance: W_ext = W_int + (K − K₀) + D up to the scheme's O(dt²) error (the
-leapfrog conserves ½ v₋ᵀ M v₊ + U exactly for a linear system,
+W_ext = Σ ½ (rₙ + rₙ₊₁) · Δu at the prescribed dofs with the reaction r = M ü + α M v_r + f
+there, kinetic K = ½ vᵀ M v, damping D = Σ α (M v̄_r) · Δu (v̄_r the step's mean velocity
+relative to the clamps' motion, :meth:`CentralDifference.step`). Balance:
+W_ext = W_int + (K − K₀) + D up to the scheme's O(dt²) error (the leapfrog conserves
+½ v₋ᵀ M v₊ + U exactly for a linear system,
 :meth:`CentralDifference.staggered_kinetic_energy`).
 
 The sliding-tow system (tows with their own unknowns, tied to the membrane) has its own
@@ -980,6 +981,7 @@ class CentralDifference:
         self._local = np.zeros(3)  # W_int, W_ext, D (local sums)
         self._kinetic0 = 0.0
         self._r = np.zeros(len(self.pdofs))
+        self._g: np.ndarray | None = None  # the mass-harmonic extension of the rates
 
     # -- layout of the unknowns (a subclass integrates another system) ---------------
     @staticmethod
@@ -1030,16 +1032,45 @@ class CentralDifference:
         self._local[:] = 0.0
         self._kinetic0 = self.comm.allreduce(0.5 * _dot(self.v, self.op.times(self.v)))
 
+    def harmonic_rates(self) -> np.ndarray:
+        """g: the prescribed dofs' rates, extended to the free dofs with M g = 0 on the free
+        rows (g_f = −M_ff⁻¹ M_fp rate; 0 for a diagonal mass). v − λ̇ g is the velocity
+        relative to the boundary's motion that the damping acts on (see :meth:`step`)."""
+        if self._g is None:
+            self._g = self.op.accel(np.zeros(self.n), 1.0).copy()
+        return self._g
+
+    def mass_changed(self):
+        """Call after the mass operator is refactorised (a restart's restore)."""
+        self._g = None
+
     def step(self, dt: float):
-        """Advance by dt (s)."""
+        """Advance by dt (s).
+
+        The damping force on the free rows is α (M v)_f, v the whole velocity, the
+        prescribed dofs' included: α M_ff v_f for a diagonal mass, plus α M_fp v_p for the
+        selective one (without that term the clamps' own motion stretched the selective
+        mass's tows against the damping, and a fifth of the work went missing from the
+        energy balance: ``tests/unit/test_explicit.py``). Written as α M v_r with
+        v_r = v − λ̇ g (:meth:`harmonic_rates`; v_r = 0 at the prescribed dofs, and
+        (M v_r)_f = (M v)_f since (M g)_f = 0), integrated by the trapezoidal rule. As
+        gᵀ M v_r = 0 the dissipation rate is α v_rᵀ M v_r ≥ 0, and the reaction
+        M a + α M v_r + f at the prescribed rows is the operator's M a₀ + f with a₀ the
+        undamped acceleration."""
         h = 0.5 * dt
         al = self.alpha
         f0, v0 = self.f, self.v
-        v_half = (1.0 - al * h) * v0 + h * self.a
         xa = self.x.array
-        du = dt * v_half
         t1 = self.t + dt
         g, dg, ddlam = self._prescribed(t1)
+        if al > 0.0:
+            gh = self.harmonic_rates()
+            dlam0, dlam1 = self.load(self.t)[1], self.load(t1)[1]
+            vr0 = v0 - dlam0 * gh
+            v_half = v0 - al * h * vr0 + h * self.a
+        else:
+            v_half = v0 + h * self.a
+        du = dt * v_half
         du[self.pdofs] = g - xa[self.pdofs]
         xa += du
         xa[self.pdofs] = g  # exact values, no drift of the prescribed dofs
@@ -1047,15 +1078,19 @@ class CentralDifference:
         self.system.assemble_unconstrained_residual(self.x, self._F[k1])
         f1 = self._F[k1].array_r
         a1 = self.op.accel(f1, ddlam)
-        v1 = (v_half + h * a1) / (1.0 + al * h)
+        if al > 0.0:
+            v1 = (v_half + h * a1 + al * h * dlam1 * gh) / (1.0 + al * h)
+        else:
+            v1 = v_half + h * a1
         v1[self.pdofs] = dg
         r1 = self.op.reaction(a1, f1)
         loc = self._local
         loc[0] += 0.5 * (_dot(f0, du) + _dot(f1, du))
         loc[1] += 0.5 * _dot(self._r + r1, du[self.pdofs])
         if al > 0.0:
-            vbar = np.where(self.free, 0.5 * (v0 + v1), 0.0)
-            loc[2] += al * _dot(self.op.times(vbar), np.where(self.free, du, 0.0))
+            vr = 0.5 * (vr0 + v1 - dlam1 * gh)
+            vr[self.pdofs] = 0.0
+            loc[2] += al * _dot(self.op.times(vr), du)
         self.v, self.a, self._r = v1, a1, r1
         self._k = k1
         self.t = t1
@@ -1064,6 +1099,7 @@ class CentralDifference:
             self.system.medium.commit()
         if self.steps >= self._next_refresh and hasattr(self.op, "refresh"):
             lag = self.op.refresh()
+            self._g = None
             self.a = self.op.accel(f1, ddlam)  # M changed: same force, new acceleration
             self._r = self.op.reaction(self.a, f1)
             grow = math.sqrt(LAG_TARGET / lag) if lag > 0.0 else 2.0

@@ -276,6 +276,39 @@ def test_free_vibration_conserves_energy(comm, selective):
         integ.destroy()
 
 
+@pytest.mark.parametrize("selective", [False, True])
+def test_damped_run_with_moving_clamps_balances_its_energy(comm, selective):
+    """The 2 × 1 in strip pulled by its right edge (left edge held) over a smooth ramp of
+    0.02 in, damped (α = 50 1/s): W_ext = W_int + ΔK + D. The damping force is α (M v) on
+    the free rows, the clamps' velocity included; for the selective mass damping only the
+    free dofs' own velocity (α M_ff v_f, the code before) left 0.21 of the work out of
+    the balance. Measured now: 1.8e-7 lumped, 9.4e-7 selective; the undamped runs 2e-7
+    and 9.6e-7 (the scheme's O(dt²))."""
+    system = _system(comm)
+    V = system.Vs
+    n = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
+    X = V.tabulate_dof_coordinates()[:n]
+    left, right = np.flatnonzero(X[:, 0] < 1e-9), np.flatnonzero(X[:, 0] > 2.0 - 1e-9)
+    dofs = np.concatenate([3 * b + c for b in (left, right) for c in range(3)])
+    rate = np.zeros(len(dofs))
+    rate[3 * len(left) : 3 * len(left) + len(right)] = 1.0  # u_x of the right edge
+    system.set_dirichlet([Dirichlet(dofs.astype(np.int32), np.zeros(len(dofs)), rate)])
+    mass = lumped_mass(system)
+    dt = stable_time_step(system, mass).dt
+    if selective:
+        mass = SelectiveMass(system, mass, 2e-5)
+        dt = 2e-5
+    integ = CentralDifference(system, mass, SmoothRamp(0.02, 3000 * dt), damping=50.0)
+    integ.start(0.0)
+    for _ in range(3000):
+        integ.step(dt)
+    e = integ.energies()
+    assert e.external > 0.0 and e.damping > 0.0
+    assert e.damping < 0.5 * e.external  # measured 0.15 lumped, 0.018 selective
+    assert e.balance_error < 1e-5, e
+    integ.destroy()
+
+
 # --- the explicit bias-extension case -------------------------------------------------------
 
 
