@@ -22,6 +22,8 @@ from dolfinx_preform.cli import main
 from dolfinx_preform.config import load_case
 from dolfinx_preform.results import read_history
 
+from .restart_support import Stop, one_line_exit_2, stop_when
+
 SETS = [
     "mesh.cell=2/3",
     "loading.max_elongation=0.2",
@@ -29,18 +31,6 @@ SETS = [
     "output.plots=false",
 ]
 STOP_AFTER = 8
-
-
-class Stop(Exception):
-    """Stands for a run killed after a converged step."""
-
-
-def _stop_after(n):
-    def on_step(row, milestone, newton):
-        if row["step"] == n:
-            raise Stop
-
-    return on_step
 
 
 def _compare(full, restarted, comm):
@@ -69,7 +59,7 @@ def test_restart_reproduces_the_uninterrupted_history(formulation, shared_tmp, c
     assert full_out.status == "completed" and full_out.steps > STOP_AFTER
     stopped = shared_tmp / "stopped"
     with pytest.raises(Stop):
-        run_case(case, stopped, comm, on_step=_stop_after(STOP_AFTER))
+        run_case(case, stopped, comm, on_step=stop_when(lambda row: row["step"] == STOP_AFTER))
     comm.barrier()
     assert not (stopped / "summary.json").exists()
     assert len(read_history(stopped / "history.csv")["step"]) == STOP_AFTER
@@ -102,7 +92,8 @@ def test_a_checkpoint_of_two_ranks_restarts_on_one(shared_tmp, comm):
     case = load_case("bias-extension", overrides=SETS)
     full, _ = run_case(case, shared_tmp / "full", comm)
     with pytest.raises(Stop):
-        run_case(case, shared_tmp / "stopped", comm, on_step=_stop_after(STOP_AFTER))
+        stop = stop_when(lambda row: row["step"] == STOP_AFTER)
+        run_case(case, shared_tmp / "stopped", comm, on_step=stop)
     comm.barrier()
     if comm.rank == 0:
         self_comm = MPI.COMM_SELF
@@ -122,21 +113,9 @@ def test_a_checkpoint_of_two_ranks_restarts_on_one(shared_tmp, comm):
     comm.barrier()
 
 
-def _one_line_exit_2(argv, capsys, comm, field):
-    rc = main(argv)
-    err = capsys.readouterr().err
-    assert rc == 2
-    if comm.rank == 0:
-        lines = err.strip().splitlines()
-        assert len(lines) == 1, err
-        assert lines[0].startswith(f"preform: error: {field}: "), lines[0]
-        return lines[0]
-    return ""
-
-
 def test_restart_without_a_checkpoint_is_a_bad_input(shared_tmp, capsys, comm):
     missing = shared_tmp / "missing"
-    line = _one_line_exit_2(
+    line = one_line_exit_2(
         ["run", "bias-extension", "--out", str(missing), "--restart"], capsys, comm, "--restart"
     )
     comm.barrier()
@@ -150,7 +129,7 @@ def test_restart_without_a_checkpoint_is_a_bad_input(shared_tmp, capsys, comm):
     comm.barrier()
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     capsys.readouterr()
-    line = _one_line_exit_2(
+    line = one_line_exit_2(
         ["run", "bias-extension", "--out", str(out), *small, "--restart"], capsys, comm, "--restart"
     )
     if comm.rank == 0:
@@ -163,7 +142,7 @@ def test_restart_with_another_case_is_a_bad_input(shared_tmp, capsys, comm):
     case = load_case("bias-extension", overrides=SETS)
     out = shared_tmp / "stopped"
     with pytest.raises(Stop):
-        run_case(case, out, comm, on_step=_stop_after(4))
+        run_case(case, out, comm, on_step=stop_when(lambda row: row["step"] == 4))
     comm.barrier()
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     for change, field in [
@@ -172,7 +151,7 @@ def test_restart_with_another_case_is_a_bad_input(shared_tmp, capsys, comm):
         ("loading.max_elongation=0.3", "loading.max_elongation"),
     ]:
         args = [a for s in [*SETS, change] for a in ("--set", s)]
-        line = _one_line_exit_2(
+        line = one_line_exit_2(
             ["run", "bias-extension", "--out", str(out), *args, "--restart"], capsys, comm, field
         )
         if comm.rank == 0:

@@ -36,6 +36,7 @@ from dolfinx_preform.config import load_case
 from dolfinx_preform.results import read_history
 
 from ..conftest import serial_only
+from .restart_support import Stop, files, one_line_exit_2, stop_when
 
 DRAPE = [
     "mesh.cell=0.5",
@@ -53,18 +54,6 @@ EXPLICIT = [
     "output.checkpoint_every=1",
     "output.plots=false",
 ]
-
-
-class Stop(Exception):
-    """Stands for a run killed after a converged step."""
-
-
-def _stop_at(test):
-    def on_step(row, milestone, newton):
-        if test(row):
-            raise Stop
-
-    return on_step
 
 
 def _args(sets):
@@ -86,22 +75,6 @@ def _compare(full, restarted, comm, *, floor=0.0):
             np.testing.assert_allclose(b, a, rtol=1e-10, atol=atol, err_msg=col)
 
 
-def _one_line_exit_2(argv, capsys, comm, field):
-    rc = main(argv)
-    err = capsys.readouterr().err
-    assert rc == 2
-    if comm.rank == 0:
-        lines = err.strip().splitlines()
-        assert len(lines) == 1, err
-        assert lines[0].startswith(f"preform: error: {field}: "), lines[0]
-        return lines[0]
-    return ""
-
-
-def _files(path):
-    return {p.name: p.read_bytes() for p in path.iterdir() if p.is_file()}
-
-
 @pytest.fixture(scope="module")
 def drape_runs(tmp_path_factory):
     """The reduced drape uninterrupted, and stopped after step 5 (checkpoint at 4)."""
@@ -111,7 +84,7 @@ def drape_runs(tmp_path_factory):
     case = load_case("drape", overrides=DRAPE)
     full, full_dir = run_case(case, root / "full", comm)
     with pytest.raises(Stop):
-        run_case(case, root / "stopped", comm, on_step=_stop_at(lambda r: r["step"] == 5))
+        run_case(case, root / "stopped", comm, on_step=stop_when(lambda r: r["step"] == 5))
     comm.barrier()
     return case, full, full_dir, root / "stopped"
 
@@ -197,20 +170,20 @@ def test_drape_restart_bad_inputs(drape_runs, shared_tmp, capsys, comm):
     touched."""
     stopped = drape_runs[3]
     missing = shared_tmp / "missing"
-    line = _one_line_exit_2(
+    line = one_line_exit_2(
         ["run", "drape", "--out", str(missing), "--restart"], capsys, comm, "--restart"
     )
     comm.barrier()
     assert not missing.exists()
     if comm.rank == 0:
         assert "not a run directory" in line
-    before = _files(stopped)
+    before = files(stopped)
     for change, field in [
         ("mesh.cell=0.25", "mesh.cell"),
         ("loading.max_penetration=0.3", "loading.max_penetration"),
         ("tools.friction=0.2", "tools.friction"),
     ]:
-        line = _one_line_exit_2(
+        line = one_line_exit_2(
             ["run", "drape", "--out", str(stopped), *_args([*DRAPE, change]), "--restart"],
             capsys,
             comm,
@@ -219,13 +192,13 @@ def test_drape_restart_bad_inputs(drape_runs, shared_tmp, capsys, comm):
         if comm.rank == 0:
             assert "must be the same case as the run being restarted" in line
         comm.barrier()
-        assert _files(stopped) == before
+        assert files(stopped) == before
     # a drape's checkpoint is not a bias-extension run's
-    _one_line_exit_2(
+    one_line_exit_2(
         ["run", "bias-extension", "--out", str(stopped), "--restart"], capsys, comm, "case"
     )
     comm.barrier()
-    assert _files(stopped) == before
+    assert files(stopped) == before
 
 
 def test_explicit_restart_reproduces_the_uninterrupted_history(shared_tmp, capsys, comm):
@@ -234,7 +207,7 @@ def test_explicit_restart_reproduces_the_uninterrupted_history(shared_tmp, capsy
     assert full.status == "completed" and len(full.history) == 4
     stopped = shared_tmp / "stopped"
     with pytest.raises(Stop):  # at the third row, before its checkpoint
-        run_case(case, stopped, comm, on_step=_stop_at(lambda r: r["elongation"] > 0.012))
+        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["elongation"] > 0.012))
     comm.barrier()
     assert len(read_history(stopped / "history.csv")["step"]) == 3
     (ck,) = (stopped / CHECKPOINT_DIR).iterdir()
@@ -261,13 +234,13 @@ def test_explicit_restart_reproduces_the_uninterrupted_history(shared_tmp, capsy
         assert x["energies"][key] == pytest.approx(value, rel=1e-10, abs=1e-14), key
 
     # another case than the checkpoint's is a bad input, and nothing is touched
-    before = _files(stopped)
+    before = files(stopped)
     for change, field in [
         ("solver.method=implicit", "solver.method"),
         ("explicit.damping=1", "explicit.damping"),
     ]:
         argv = ["run", "bias-extension", "--out", str(stopped), *_args([*EXPLICIT, change])]
-        line = _one_line_exit_2(
+        line = one_line_exit_2(
             [*argv, "--restart"],
             capsys,
             comm,
@@ -276,7 +249,7 @@ def test_explicit_restart_reproduces_the_uninterrupted_history(shared_tmp, capsy
         if comm.rank == 0:
             assert "must be the same case as the run being restarted" in line
         comm.barrier()
-        assert _files(stopped) == before
+        assert files(stopped) == before
 
     if comm.size > 1:  # a checkpoint of two ranks restarts on one
         from dolfinx_preform.cases.explicit_restart import restore_explicit

@@ -47,6 +47,7 @@ from dolfinx_preform.config import load_case
 from dolfinx_preform.results import read_history
 
 from ..conftest import serial_only
+from .restart_support import Stop, files, one_line_exit_2, stop_after_rows
 
 BASE = [
     "mesh.cell=0.5",
@@ -75,21 +76,6 @@ def _args(sets):
     return [a for s in sets for a in ("--set", s)]
 
 
-class Stop(Exception):
-    """Stands for a run killed after a history row."""
-
-
-def _stop_after_row(k):
-    rows = []
-
-    def on_step(row, milestone, newton):
-        rows.append(row)
-        if len(rows) == k:
-            raise Stop
-
-    return on_step
-
-
 def _compare(full, restarted, *, exact, rtol=1e-10):
     assert list(full) == list(restarted)
     first = next(iter(full))
@@ -104,22 +90,6 @@ def _compare(full, restarted, *, exact, rtol=1e-10):
             np.testing.assert_allclose(b, a, rtol=rtol, atol=1e-300, err_msg=col)
 
 
-def _one_line_exit_2(argv, capsys, comm, field):
-    rc = main(argv)
-    err = capsys.readouterr().err
-    assert rc == 2
-    if comm.rank == 0:
-        lines = err.strip().splitlines()
-        assert len(lines) == 1, err
-        assert lines[0].startswith(f"preform: error: {field}: "), lines[0]
-        return lines[0]
-    return ""
-
-
-def _files(path):
-    return {p.name: p.read_bytes() for p in path.iterdir() if p.is_file()}
-
-
 @pytest.fixture(scope="module", params=sorted(VARIANTS))
 def runs(request, tmp_path_factory):
     """A variant uninterrupted, and stopped at row 3 (checkpoint at row 2); a copy of the
@@ -131,7 +101,7 @@ def runs(request, tmp_path_factory):
     case = load_case("drape", overrides=_sets(name))
     full, full_dir = run_case(case, root / "full", comm)
     with pytest.raises(Stop):
-        run_case(case, root / "stopped", comm, on_step=_stop_after_row(3))
+        run_case(case, root / "stopped", comm, on_step=stop_after_rows(3))
     comm.barrier()
     if comm.rank == 0:
         copy = root / "checkpoint-copy" / CHECKPOINT_DIR
@@ -208,7 +178,7 @@ def test_a_serial_explicit_drape_checkpoint_restarts_on_two_ranks(runs, capsys, 
     out = root / "serial-stopped"
     if comm.rank == 0:
         with pytest.raises(Stop):
-            run_drape_explicit(case, out, MPI.COMM_SELF, on_step=_stop_after_row(3))
+            run_drape_explicit(case, out, MPI.COMM_SELF, on_step=stop_after_rows(3))
     comm.barrier()
     rc = main(["run", "drape", "--out", str(out), *_args(_sets(name)), "--restart", "--quiet"])
     capsys.readouterr()
@@ -227,7 +197,7 @@ def test_explicit_drape_restart_bad_inputs(runs, shared_tmp, capsys, comm):
         pytest.skip("the checks do not depend on the mass")
     sets = _sets(name)
     missing = shared_tmp / "missing"
-    line = _one_line_exit_2(
+    line = one_line_exit_2(
         ["run", "drape", "--solver", "explicit", "--out", str(missing), "--restart"],
         capsys,
         comm,
@@ -241,13 +211,13 @@ def test_explicit_drape_restart_bad_inputs(runs, shared_tmp, capsys, comm):
     if comm.rank == 0:
         shutil.copytree(root / "stopped", target, ignore=shutil.ignore_patterns("fields"))
     comm.barrier()
-    before = _files(target)
+    before = files(target)
     for change, field in [
         ("solver.method=implicit", "solver.method"),  # the implicit drape's restart
         ("explicit.damping=1", "explicit.damping"),
         ("mesh.cell=0.25", "mesh.cell"),
     ]:
-        line = _one_line_exit_2(
+        line = one_line_exit_2(
             ["run", "drape", "--out", str(target), *_args([*sets, change]), "--restart"],
             capsys,
             comm,
@@ -256,18 +226,18 @@ def test_explicit_drape_restart_bad_inputs(runs, shared_tmp, capsys, comm):
         if comm.rank == 0:
             assert "must be the same case as the run being restarted" in line
         comm.barrier()
-        assert _files(target) == before
+        assert files(target) == before
     # an uninterrupted run's directory with its checkpoints removed: nothing to go on from
     bare = root / "bare"
     if comm.rank == 0:
         shutil.copytree(full_dir, bare, ignore=shutil.ignore_patterns(CHECKPOINT_DIR, "fields"))
     comm.barrier()
-    before = _files(bare)
-    _one_line_exit_2(
+    before = files(bare)
+    one_line_exit_2(
         ["run", "drape", "--out", str(bare), *_args(sets), "--restart"], capsys, comm, "--restart"
     )
     comm.barrier()
-    assert _files(bare) == before
+    assert files(bare) == before
 
 
 KILL = [
