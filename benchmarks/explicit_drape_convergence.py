@@ -2,12 +2,13 @@
 and mass scale, and how far the implicit drape is from it; the basis of the drape
 reference (issue 5, ``dolfinx_preform/references_drape.py``).
 
-    .venv/bin/python benchmarks/explicit_drape_convergence.py [--only NAME ...]
+    .venv/bin/python benchmarks/explicit_drape_convergence.py [--only NAME ...] [--bending D]
 
 The reduced drape of CI (cell 1/2 in, 256 + 256 elements, punch radius 2 in at 1 in/s to
-0.2 in) is run explicitly by each member below and compared with the reference in
-tests/reference/ (``drape_cell_1_2``: mass scale 0.0003, selective tow mass, safety 0.9;
-read from its files, made by ``python -m dolfinx_preform.references``): mean punch force
+0.2 in, bending stiffness D: by default the reference's, 3.4e-6 lbf·in) is run explicitly
+by each member below and compared with the reference in tests/reference/
+(``drape_cell_1_2``: mass scale 0.0001, selective tow mass, safety 0.9; read from its
+files, made by ``python -m dolfinx_preform.references``): mean punch force
 over each 0.005 in of travel (relative L2 over the common rows), pole half angle (largest
 difference), shape (largest nodal distance over the penetration at 0.1 and 0.2 in). The
 time-step and mass-model variants are also compared with the member they vary, and each
@@ -23,13 +24,15 @@ Members (names):
 * ``ms0.01-selective-dt/2`` the same with the step halved (safety 0.45): time step;
 * ``ms0.01-lumped`` the implicit run's lumped mass at mass scale 0.01, to 0.1 in only
   (3.3e5 steps of 3.05e-7 s): mass model;
-* ``ms0.001-selective``, ``ms0.003-selective``, ``ms0.1-selective``, ``ms1-lumped``: mass
-  scale (``ms1-lumped`` is the case's own mass and speed, the dynamic problem the
-  implicit default solves; ``ms0.003-selective`` was not run for lack of time);
+* ``ms0.0003-selective``, ``ms0.001-selective``, ``ms0.003-selective``,
+  ``ms0.1-selective``, ``ms1-lumped``: mass scale (``ms1-lumped`` is the case's own mass
+  and speed, the dynamic problem the implicit default solves);
 * ``implicit-msX``, ``implicit-msX-fine`` the implicit run at mass scale X.
 
 Each member's raw result is kept in ``--cache`` (members found there are not re-run);
-the results are merged into ``benchmarks/results/explicit_drape_convergence.json``.
+the results are merged into ``benchmarks/results/explicit_drape_convergence.json``, one
+section per bending stiffness (the section without bending was measured against the
+previous reference, made without it at mass scale 0.0003).
 Timings on a contended 2-core machine. Units: in, lbf, s, deg, lbf·in.
 """
 
@@ -74,6 +77,7 @@ BASES = {
     "ms0.01-selective",
     "ms0.003-selective",
     "ms0.001-selective",
+    "ms0.0003-selective",
 }
 #: Variant -> the member it varies (time step, mass model).
 VARIANTS = {"ms0.01-selective-dt/2": "ms0.01-selective", "ms0.01-lumped": "ms0.01-selective"}
@@ -84,28 +88,35 @@ def say(*a):
         print(*a, flush=True)
 
 
-def _sets(to: float, ms: float, extra=()):
-    return [
-        "mesh.cell=0.5",
-        f"loading.max_penetration={to}",
-        f"loading.output_levels=[{to / 2:g}]",
-        f"loading.mass_scale={ms}",
-        *extra,
-    ]
+def _reference_bending() -> float:
+    """The reference's ``medium.bending_stiffness`` (lbf·in; 0 when it has none)."""
+    ref = next(iter(DRAPE_REFERENCES.values()))
+    return float(ref.case.get("medium.bending_stiffness", 0.0))
 
 
-def members(to: float) -> dict[str, tuple[str, list[str]]]:
+def members(to: float, bending: float = 0.0) -> dict[str, tuple[str, list[str]]]:
+    def _sets(to: float, ms: float, extra=()):
+        return [
+            "mesh.cell=0.5",
+            f"loading.max_penetration={to}",
+            f"loading.output_levels=[{to / 2:g}]",
+            f"loading.mass_scale={ms}",
+            *([f"medium.bending_stiffness={bending:g}"] if bending > 0 else []),
+            *extra,
+        ]
+
     sel = ["explicit.mass=selective"]
     out = {
         "ms0.01-selective": ("explicit", _sets(to, 0.01, sel)),
         "ms0.01-selective-dt/2": ("explicit", _sets(to, 0.01, [*sel, "explicit.safety=0.45"])),
         "ms0.003-selective": ("explicit", _sets(to, 0.003, sel)),
+        "ms0.0003-selective": ("explicit", _sets(to, 0.0003, sel)),
         "ms0.001-selective": ("explicit", _sets(to, 0.001, sel)),
         "ms0.1-selective": ("explicit", _sets(to, 0.1, sel)),
         "ms1-lumped": ("explicit", _sets(to, 1.0)),
         "ms0.01-lumped": ("explicit", _sets(min(to, 0.1), 0.01)),
     }
-    for ms in (1.0, 0.1, 0.01, 0.003, 0.001, 0.0003):
+    for ms in (1.0, 0.1, 0.01, 0.003, 0.001, 0.0003, 0.0001):
         out[f"implicit-ms{ms:g}"] = ("implicit", _sets(to, ms))
         fine = ["loading.max_step=0.0025", "loading.initial_step=0.0025"]
         out[f"implicit-ms{ms:g}-fine"] = ("implicit", _sets(to, ms, fine))
@@ -234,6 +245,13 @@ def main(argv=None) -> int:
     p.add_argument("--to", type=float, default=0.2, help="punch travel, in")
     p.add_argument("--only", action="append", help="members to run (default all)")
     p.add_argument(
+        "--bending",
+        type=float,
+        default=_reference_bending(),
+        help="medium.bending_stiffness of every member, lbf·in (default: the reference's; "
+        "the comparisons with the reference mean something only then)",
+    )
+    p.add_argument(
         "--cache",
         type=Path,
         default=Path(os.environ.get("TMPDIR", "/tmp")) / "explicit_drape_convergence",
@@ -241,9 +259,9 @@ def main(argv=None) -> int:
         "the comparisons use every member there)",
     )
     args = p.parse_args(argv)
-    all_members = members(args.to)
+    all_members = members(args.to, args.bending)
     names = args.only or list(all_members)
-    cache = args.cache / f"to{args.to:g}"
+    cache = args.cache / (f"to{args.to:g}" + (f"-D{args.bending:g}" if args.bending else ""))
     cache.mkdir(parents=True, exist_ok=True)
     for name in names:
         f = _cache_file(cache, name)
@@ -266,7 +284,9 @@ def main(argv=None) -> int:
     # variants against their base; every implicit member against the explicit run (or
     # the reference) at its mass scale
     ref = done[REFERENCE]
-    key = f"cell 1/2, to {args.to:g} in"
+    key = f"cell 1/2, to {args.to:g} in" + (
+        f", bending stiffness {args.bending:g} lbf·in" if args.bending else ""
+    )
     results = json.loads(RESULTS.read_text()) if RESULTS.is_file() else {}
     section = results.setdefault(key, {})
     by_scale = {_scale(r): r for n, r in done.items() if r["kind"] == "explicit" and n in BASES}
@@ -288,6 +308,8 @@ def main(argv=None) -> int:
     section["_meta"] = {
         "command": "benchmarks/explicit_drape_convergence.py",
         "reference": REFERENCE,
+        "reference_bending_stiffness_lbf_in": _reference_bending(),
+        "bending_stiffness_lbf_in": args.bending,
         "mpi_ranks": comm.size,
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "note": "wall times on a contended 2-core machine (other jobs running)",

@@ -18,25 +18,32 @@ one ``# provenance: {...}`` JSON line):
 **What is compared.** The implicit drape is a dynamic run by design (backward-Euler inertia
 of the preform's mass times ``loading.mass_scale``, the punch at ``loading.punch_speed``).
 The explicit reference solves the same equations of motion (same mass, punch motion,
-contact, symmetry) with central differences, which do not dissipate. At the case's
-defaults (mass scale 1, 1 in/s) the two differ through the dynamics itself: on the
-reduced drape (cell 1/2 in to 0.2 in) the punch hits the resting blank at 1 in/s and the
-explicit blank bounces off it (punch force zero at most time steps, kinetic energy 56 % of
-the punch work at 0.2 in), while backward Euler with its 0.02 s steps (180 times
-the contact's period) damps the impact (kinetic 48 %, dissipated 14 % of the work); that
-implicit punch force, 2.4e-4 lbf at 0.2 in, is three quarters inertia (5.4e-5 lbf at mass
-scale 0.001). The implicit force is 48 % (relative L2) off the explicit one there, 40 %
-with steps of 0.0025 in: a difference of time integrators on an impact, shrinking with
-the implicit step, not a model error. With less mass both tend to the quasi-static
-drape: 41 % at mass scale 0.1, 16 % at 0.01, 3.6 % at 0.001, 1.7 % at 0.0003
-(``benchmarks/explicit_drape_convergence.py``, results in
-``benchmarks/results/explicit_drape_convergence.json``). The reference is made at mass
-scale 0.0003 (:data:`DRAPE_REFERENCES`; 3.7e5 time steps with the selective tow mass;
-kinetic energy 1.1 % of the punch work at 0.2 in) and the implicit run compared with it
-uses the same mass scale. The shape does not converge that way: the free blank inside the
-holder opening (slack tows, a membrane without bending stiffness) has a nearly
-undetermined shape, which moves by 17 % of the penetration when the implicit steps are
-halved and by 23 % when the explicit time step is halved (mass scale 0.01).
+contact, symmetry, bending) with central differences, which do not dissipate. At the
+case's defaults (mass scale 1, 1 in/s) the two differ through the dynamics itself: on the
+reduced drape (cell 1/2 in to 0.2 in, no bending) the punch hits the resting blank at
+1 in/s and the explicit blank bounces off it (punch force zero at most time steps,
+kinetic energy 56 % of the punch work at 0.2 in), while backward Euler with its 0.02 s
+steps (180 times the contact's period) damps the impact (kinetic 48 %, dissipated 14 % of
+the work); that implicit punch force, 2.4e-4 lbf at 0.2 in, is three quarters inertia. The
+implicit force is 48 % (relative L2) off the explicit one there: a difference of time
+integrators on an impact, not a model error. With less mass both tend to the quasi-static
+drape (``benchmarks/explicit_drape_convergence.py``, results in
+``benchmarks/results/explicit_drape_convergence.json``).
+
+**Why bending.** Without bending stiffness the free blank inside the holder opening (slack
+tows, a membrane) has a nearly undetermined shape: it moved by 17 % of the penetration
+when the implicit steps were halved and by 23 % when the explicit time step was halved,
+and the two runs' shapes differed by 16-20 % (the issue allows 2 %). The thesis ran its
+drape with LS-DYNA shells, whose bending stiffness is E t³ / 12 = 3.4e-6 lbf·in (stage 1);
+with it (``medium.bending_stiffness``, :mod:`.materials.bending`, on both sides) the shape
+is determined: the implicit shape moves by 0.06 % of the penetration when its steps are
+quartered, and by 0.04 % when its mass scale goes from 0.0003 to 0.0001 (it is
+quasi-static there). The reference is made at mass scale 0.0001 (:data:`DRAPE_REFERENCES`;
+6.4e5 time steps with the selective tow mass; kinetic energy 0.03 % of the punch work at
+0.2 in); at 0.0003 the explicit blank still rang from the impact at 0.1 in (shape 2.4 %
+off the implicit one there, 0.66 % at 0.2 in). Measured against it (the implicit run at
+the same mass scale, its default steps): force 1.1 %, pole half angle 6e-5°, shape 0.80 %
+of the penetration at 0.1 in and 0.70 % at 0.2 in.
 
 The comparison (:func:`compare_drape`): punch force, relative L2 over the common range, of
 the implicit force (linear between its steps, 0 at 0) against the reference's *mean* punch
@@ -110,21 +117,24 @@ class DrapeReference:
 
 
 #: The shallow drape of CI (tests/regression/test_drape.py: cell 1/2 in, 256 + 256
-#: elements, to 0.2 in) at mass scale 0.0003: see the module docstring and
-#: benchmarks/explicit_drape_convergence.py for the choice. The selective tow mass lifts
-#: the step from the tows' 5.3e-8 s to the contact's 5.4e-7 s (3.7e5 steps).
+#: elements, to 0.2 in) with the thesis shells' bending stiffness and at mass scale
+#: 0.0001: see the module docstring and benchmarks/explicit_drape_convergence.py for the
+#: choice. The selective tow mass lifts the step from the tows' 3.1e-8 s to the contact's
+#: 3.1e-7 s (6.4e5 steps).
 DRAPE_REFERENCES: dict[str, DrapeReference] = {
     r.name: r
     for r in (
         DrapeReference(
             "drape_cell_1_2",
-            "hemisphere drape, 8 x 8 in blank, cell 1/2 in (256 shells + 256 trusses), punch "
-            "radius 2 in to 0.2 in at 1 in/s, mass scale 0.0003",
+            "hemisphere drape, 8 x 8 in blank, cell 1/2 in (256 shells + 256 trusses), "
+            "bending stiffness 3.4e-6 lbf·in, punch radius 2 in to 0.2 in at 1 in/s, mass "
+            "scale 0.0001",
             {
                 "mesh.cell": "0.5",
                 "loading.max_penetration": 0.2,
                 "loading.output_levels": "[0.1]",
-                "loading.mass_scale": 0.0003,
+                "loading.mass_scale": 0.0001,
+                "medium.bending_stiffness": 3.4e-6,
             },
             {"mass": "selective", "row_interval": 0.005},
             {},

@@ -209,6 +209,38 @@ class ExplicitDrapeOutcome(RunOutcome):
     energies: dict = field(default_factory=dict)  # at the end (lbf·in)
 
 
+def _bending_step(drape: Drape, mass: LumpedMass, safety: float) -> float:
+    """safety · 2 / ω_max of the blank's bending (``medium.bending_stiffness``; inf
+    without it), s, collective: ω_max² ≤ max_i Σ_j |K_ij| / m_i (Gershgorin on M⁻¹ K, whose
+    eigenvalues are those of M^-½ K M^-½) with K the hinge energy's tangent at the
+    flat start and m the lumped mass (the selective mass only adds mass, so its
+    step is no shorter). For a flat square grid K ≈ 64 D / h⁴ · m / ρ_A, the flexural wave
+    of a plate: far slower than the tows or the contact at the fabric's D (reported)."""
+    if drape.bending is None:
+        return math.inf
+    import dolfinx.fem as fem
+    import dolfinx.fem.petsc as fem_petsc
+    import ufl
+
+    V = drape.system.Vs
+    u = drape.system.u
+    form = fem.form(
+        ufl.derivative(drape.bending.residual(u, ufl.TestFunction(V)), u, ufl.TrialFunction(V))
+    )
+    K = fem_petsc.assemble_matrix(form)
+    K.assemble()
+    indptr, _, vals = K.getValuesCSR()
+    n = len(indptr) - 1
+    rows = np.bincount(np.repeat(np.arange(n), np.diff(indptr)), np.abs(vals), minlength=n)
+    K.destroy()
+    m = mass.function.x.array[:n]
+    with np.errstate(divide="ignore"):
+        w2 = np.where(m > 0, rows / np.where(m > 0, m, 1.0), 0.0)
+    local = float(w2.max(initial=0.0))
+    w2max = drape.comm.allreduce(local, op=MPI.MAX)
+    return safety * 2.0 / math.sqrt(w2max) if w2max > 0 else math.inf
+
+
 def _contact_step(drape: Drape, mass: LumpedMass, safety: float) -> float:
     """safety · 2 √(m_i / (k a_i)), smallest over the owned nodes (s; collective): the
     nodal penalty's own oscillator (curvature terms of the tools left out)."""
@@ -250,6 +282,7 @@ class ExplicitDrape:
         self.system.nodal_terms = [d.contact]  # internal + contact forces only
         self.lumped = scaled_lumped_mass(self.system, case.loading.mass_scale)
         self.contact_dt = _contact_step(d, self.lumped, x.safety)
+        self.bending_dt = _bending_step(d, self.lumped, x.safety)
         self.physical_step = stable_time_step(self.system, self.lumped, safety=x.safety)
         self.mass = self.lumped
         target = None
@@ -259,7 +292,9 @@ class ExplicitDrape:
             self.mass = SelectiveMass(self.system, self.lumped, target, safety=x.safety)
         self.target_step = target
         self.elements = stable_time_step(self.system, self.mass, safety=x.safety)
-        self.dt = min(self.elements.dt, self.contact_dt, *([target] if target else []))
+        self.dt = min(
+            self.elements.dt, self.contact_dt, self.bending_dt, *([target] if target else [])
+        )
         self.integrator = _Integrator(
             self.system,
             self.mass,
@@ -356,9 +391,10 @@ class ExplicitDrape:
             last_e = self._energies(self.comm.allreduce(work_local))
             t0 -= resume.wall_time
         self._say(
-            "explicit drape: dt %.4g s (elements %.4g s, %s; contact %.4g s), %.4g s of "
-            "punch travel, %d steps or more, mass scale %g",
-            dt, self.elements.dt, self.elements.controlling, self.contact_dt, self.duration,
+            "explicit drape: dt %.4g s (elements %.4g s, %s; contact %.4g s; bending %.4g s), "
+            "%.4g s of punch travel, %d steps or more, mass scale %g",
+            dt, self.elements.dt, self.elements.controlling, self.contact_dt, self.bending_dt,
+            self.duration,
             math.ceil(self.duration / dt), ld.mass_scale,
         )  # fmt: skip
         while k_out < len(levels):
@@ -469,6 +505,7 @@ class ExplicitDrape:
                 "elements": self.elements.as_dict(),
                 "selective_target_s": self.target_step,
                 "contact_s": self.contact_dt,
+                "bending_s": self.bending_dt if math.isfinite(self.bending_dt) else None,
                 "dt_s": self.dt,
             },
             mass_scale=ld.mass_scale,

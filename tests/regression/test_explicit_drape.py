@@ -3,14 +3,13 @@ against its shallow-drape reference in tests/reference/ (issue 5). Serially and 
 ``mpiexec -n 2``.
 
 The reference (``python -m dolfinx_preform.references``; see
-``dolfinx_preform/references_drape.py`` for why it is made at mass scale 0.0003) is the
-explicit run of the reduced drape of CI (cell 1/2 in to 0.2 in); the implicit run of the
-same case runs here and is compared: punch force within 3 % (relative L2 over the common
-range), pole half angle within 0.5°, shape within 2 % of the penetration (largest nodal
-distance at 0.1 and 0.2 in), the issue's tolerances. Measured: force 1.7 %, pole half
-angle 0.002°; the shape does not pass (the numbers in its xfail reason; strict: a pass is
-reported as a failure, so the mark goes when the comparison starts to pass).
-"""
+``dolfinx_preform/references_drape.py`` for why it is made at mass scale 0.0001 and with
+the thesis shells' bending stiffness 3.4e-6 lbf·in) is the explicit run of the reduced
+drape of CI (cell 1/2 in to 0.2 in); the implicit run of the same case runs here and is
+compared: punch force within 3 % (relative L2 over the common range), pole half angle
+within 0.5°, shape within 2 % of the penetration (largest nodal distance at 0.1 and
+0.2 in), the issue's tolerances. Measured: force 1.1 %, pole half angle 6e-5°, shape
+0.80 % at 0.1 in and 0.70 % at 0.2 in."""
 
 import json
 
@@ -80,16 +79,6 @@ def test_implicit_drape_punch_force_matches_the_reference(comparison):
     assert comparison.force_rel_l2 < FORCE_TOLERANCE, comparison
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured 20 % of the penetration at 0.1 in, 16 % at 0.2 in (2 % allowed), in "
-    "the free blank inside the holder opening (0.4 % between the plates), in both "
-    "directions: at 0.1 in 0.038 (implicit) against 0.059 in (explicit) at 2 in from the "
-    "pole, at 0.2 in 0.072 against 0.040 in at (6.5, 4.5). There slack tows and a membrane "
-    "without bending stiffness leave the shape nearly undetermined: the implicit run's own "
-    "shape moves by 17 % of the penetration when its steps are halved (mass scale 0.001), "
-    "the explicit one's by 23 % when its time step is halved (mass scale 0.01)",
-)
 def test_implicit_drape_shape_matches_the_reference(comparison):
     assert comparison.shape_max < SHAPE_TOLERANCE, comparison
 
@@ -107,8 +96,16 @@ def test_drape_reference_files_carry_their_provenance(name):
     assert prov["status"] == "completed"
     assert cols["penetration"][-1] == pytest.approx(prov["final_penetration"], rel=1e-12)
     assert np.all(np.diff(cols["penetration"]) > 0)
-    # the explicit energy balance W = U + K + D holds to the scheme's O(dt²)
-    assert prov["max_energy_balance_error"] < 1e-2
+    # the explicit energy balance W = U + K + D; measured in the reference: 0.26 % at most
+    # at its rows, 1.07 % at most over every check (every 50 time steps). Not the
+    # scheme's O(dt²): at mass scale 0.01 halving the step leaves it at 1.1 %, and the
+    # lumped mass balances to 7e-5 there (benchmarks/explicit_drape_convergence.py). The
+    # selective mass follows the tows' turning at each refresh, and a refresh changes
+    # ½ vᵀ M v without work: measured there, the 321 refreshes added 1.45e-9 lbf·in to
+    # it, 98 % of the gap at the end (1.48e-9). The earlier reference (no bending, mass
+    # scale 0.0003) had 0.28 % over every check.
+    assert np.max(cols["balance_error"]) < 1e-2
+    assert prov["max_energy_balance_error"] < 2e-2
 
 
 def test_explicit_drape_holds_the_symmetry_constraints_and_agrees_in_parallel():
@@ -177,3 +174,42 @@ def test_explicit_drape_refuses_friction(shared_tmp):
     rc = main(["run", "drape", "--solver", "explicit", "--out", str(out), "--quiet", *friction])
     assert rc == 2
     assert not out.exists()
+
+
+def test_explicit_drape_bending_step_bounds_the_flexural_frequency():
+    """With ``medium.bending_stiffness`` the stable step includes the blank's bending:
+    2 / ω̂ with ω̂² the Gershgorin bound max_i Σ_j |K_ij| / m_i of the hinge tangent K at
+    the flat start. On COMM_SELF (dense generalised eigenvalues of K and the lumped mass,
+    cell 1/2 in) the bound is above the largest eigenvalue and within a factor of 8 of it
+    (measured 4.9 on ω², so the step is 2.2 times shorter than it need be: the price of a
+    bound; at the fabric's D the contact's step is 400 times shorter still); the bending
+    step scales as 1/√D. Without bending it is inf."""
+    import math
+
+    import dolfinx.fem as fem
+    import dolfinx.fem.petsc as fem_petsc
+    import scipy.linalg
+    import ufl
+
+    sets = {**SHORT, "loading.mass_scale": "0.0003", "explicit.mass": "selective"}
+    steps = {}
+    for D in (1e-5, 4e-5):
+        run = ExplicitDrape(_case(sets, **{"medium.bending_stiffness": D}), MPI.COMM_SELF)
+        steps[D] = run.bending_dt
+        d = run.drape
+        V, u = d.system.Vs, d.system.u
+        res = d.bending.residual(u, ufl.TestFunction(V))
+        K = fem_petsc.assemble_matrix(fem.form(ufl.derivative(res, u, ufl.TrialFunction(V))))
+        K.assemble()
+        Kd = K.convert("dense")
+        K_dense = Kd.getDenseArray().copy()  # a view of Kd's memory without the copy
+        Kd.destroy()
+        K.destroy()
+        m = run.lumped.function.x.array[: K_dense.shape[0]]
+        lam = scipy.linalg.eigh(K_dense, np.diag(m), eigvals_only=True)[-1]
+        bound = (2.0 * run.settings.safety / run.bending_dt) ** 2
+        assert lam <= bound * (1 + 1e-9) and bound < 8.0 * lam, (lam, bound)
+        assert run.dt <= run.bending_dt
+    assert steps[4e-5] == pytest.approx(steps[1e-5] / 2.0, rel=1e-9)
+    plain = ExplicitDrape(_case(sets), MPI.COMM_SELF)
+    assert math.isinf(plain.bending_dt)
