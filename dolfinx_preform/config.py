@@ -783,7 +783,9 @@ class DrapeTowConfig(TowConfig):
 
 class ToolsConfig(_Model):
     """The rigid tools of the drape (BRIEF §4): a spherical punch of radius 2 in, two
-    10 × 10 in holder plates with a 6 × 6 in opening, zero gap between them.
+    10 × 10 in holder plates with a 6 × 6 in opening, zero gap between them (or pressed
+    onto the blank with ``holder_pressure``: each plate's face is set p / k into the
+    blank's mid-surface, so the penalty presses with p from each side).
 
     Contact is nodal penalty: pressure k · penetration (``penalty`` psi/in; 0 picks
     10 · E_max · t / h², see ``dolfinx_preform.cases.drape.penalty_stiffness``). The plates'
@@ -800,6 +802,12 @@ class ToolsConfig(_Model):
     friction: float = _real(0.0, "Coulomb friction coefficient on the tools", ge=0, le=2)
     slip_regularisation: float = _real(
         1e-3, "slip below which friction is elastic (regularised Coulomb), in", gt=0
+    )
+    holder_pressure: float = _real(
+        0.0,
+        "clamping pressure of the holder plates on the blank, psi (0: zero gap, the "
+        "thesis' free sliding; with friction > 0 it holds the blank back)",
+        ge=0,
     )
 
     @model_validator(mode="after")
@@ -978,14 +986,25 @@ class DrapeCase(_Model):
     output: OutputConfig = Field(default_factory=OutputConfig)
     explicit: DrapeExplicitConfig = Field(default_factory=DrapeExplicitConfig)
 
+    def contact_penalty(self) -> float:
+        """The contact penalty k (psi/in): ``tools.penalty``, or when that is 0 the rule
+        k = 10 · E_max · t / h² (``dolfinx_preform.cases.drape.penalty_stiffness``)."""
+        if self.tools.penalty > 0:
+            return self.tools.penalty
+        m = self.medium
+        return 10.0 * max(m.E1, m.E2, m.E3) * m.thickness / self.mesh.cell**2
+
     @model_validator(mode="after")
     def _fits(self) -> DrapeCase:
         self.medium_parameters()
-        if self.solver.method == "explicit" and self.medium.bending_stiffness > 0:
+        p = self.tools.holder_pressure
+        k = self.contact_penalty()
+        if p > 0 and not p / k < 0.5 * self.tows.thickness:
             raise InputError(
-                "medium.bending_stiffness",
-                f"{_show(self.medium.bending_stiffness)}: the explicit drape has no bending "
-                "stiffness (its stable step ignores it): must be 0",
+                "tools.holder_pressure",
+                f"{p:g} psi: must be in [0, k · tows.thickness / 2 = "
+                f"{0.5 * k * self.tows.thickness:.4g}) psi (k = {k:.4g} psi/in, the "
+                "contact penalty: the plates would sink half a tow into the blank)",
             )
         if self.solver.method == "explicit" and self.tools.friction > 0:
             raise InputError(

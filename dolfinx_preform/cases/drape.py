@@ -3,7 +3,9 @@
 Set-up: an 8 × 8 in ±45° checkerboard blank (cell 1/6 in: 2304 shells + 2304 trusses)
 between two zero-gap holder plates 10 × 10 in with a 6 × 6 in opening (inner edge
 rounded, ``tools.holder_edge_radius``), free to slide between them (only the vertical
-motion is held, frictionless unless ``tools.friction`` > 0); a rigid sphere of radius
+motion is held, frictionless unless ``tools.friction`` > 0; ``tools.holder_pressure`` p
+presses the plates onto the blank instead, each plate's face p / k into its mid-surface
+for the penalty k); a rigid sphere of radius
 2 in rises from below, tangent to the blank at the start, to ``loading.max_penetration``
 (thesis: 2.5 in).
 
@@ -42,7 +44,12 @@ dynamic slip: the kinetic energy is 12 % of the punch work there, and a third of
 2.108 in, where Newton failed when the run went on.
 :meth:`Drape.holder_margin` measures how far the blank's edge still is from the opening,
 and a step that takes it inside ends the run with status ``limit``. Before this check
-the run went on until Newton failed.
+the run went on until Newton failed. With the thesis shells' bending stiffness
+(``medium.bending_stiffness`` = 3.4e-6 lbf·in) the edge passes it at 2.129 in (drawn in
+0.94 in), with friction 0.3 on the zero-gap plates at 2.383 in (0.89 in), and with a
+holder pressure of 0.002 psi as well at 1.898 in (0.91 in, the symmetry broken by 15 %):
+the draw-in is what the inextensible tows need, and friction does not hold it back
+(``benchmarks/drape.py``, cell 1/2 in).
 
 Contact is nodal penalty (:mod:`..solver.nodal`); the penalty rule is documented at
 :func:`penalty_stiffness`. Each converged step appends one row to ``history.csv``
@@ -114,10 +121,7 @@ def penalty_stiffness(case) -> float:
     reports the largest penetration (``max_tool_penetration``), which must stay below the
     tow thickness (0.016 in; checked in the summary).
     """
-    if case.tools.penalty > 0:
-        return case.tools.penalty
-    m = case.medium
-    return 10.0 * max(m.E1, m.E2, m.E3) * m.thickness / case.mesh.cell**2
+    return case.contact_penalty()
 
 
 class Drape:
@@ -151,18 +155,21 @@ class Drape:
         tl = case.tools
         c = self.center
         self.punch = Sphere(tl.punch_radius, (c[0], c[1], -tl.punch_radius), name="punch")
+        self.penalty = penalty_stiffness(case)
+        # the clamp: each plate's face p / k into the blank's mid-surface (0: zero gap)
+        self.holder_clamp = tl.holder_pressure / self.penalty
         self.plates = [
             HolderPlate(
                 tl.holder_opening / 2,
                 tl.holder_size / 2,
                 side=s,
+                z0=-s * self.holder_clamp,
                 edge_radius=tl.holder_edge_radius,
                 center=(c[0], c[1]),
                 name="holder",
             )
             for s in (1, -1)
         ]
-        self.penalty = penalty_stiffness(case)
         self.contact = PenaltyContact(
             self.nodes,
             [self.punch, *self.plates],

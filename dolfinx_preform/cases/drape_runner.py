@@ -164,6 +164,8 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "max_tool_penetration": max_pen,
         "penetration_below_tow_thickness": bool(max_pen < case.tows.thickness),
         "contact_penalty_psi_per_in": run.penalty,
+        "holder_pressure_psi": case.tools.holder_pressure,
+        "holder_clamp_in": run.holder_clamp,
         "holder_margin": run.holder_margin(),
         "bending_energy": bending,
         "bending_energy_share": (bending / work) if work > 0 else None,

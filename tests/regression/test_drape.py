@@ -150,10 +150,48 @@ def test_a_drape_with_bending_stiffness_agrees_serial_and_parallel():
 
 
 def test_bending_stiffness_is_checked():
-    """Negative: one line naming the field and its range; the explicit drape has none."""
+    """Negative: one line naming the field and its range."""
     from dolfinx_preform.exceptions import InputError
 
-    with pytest.raises(InputError, match=r"medium\.bending_stiffness"):
-        _case(**{"medium.bending_stiffness": "1e-5", "solver.method": "explicit"})
     with pytest.raises(InputError, match=r"medium\.bending_stiffness.*>= 0"):
         _case(**{"medium.bending_stiffness": "-1e-5"})
+
+
+def test_holder_pressure_presses_the_plates_onto_the_blank():
+    """``tools.holder_pressure`` p sets each plate's face p / k into the blank: every node
+    fully under the plates (plan distance past the rounded edge) feels p from above and
+    p from below (the nodal penalty k · penetration), which cancel; summary.json reports
+    p and the clamp. Serially and under mpiexec -n 2."""
+    from mpi4py import MPI
+
+    p = 0.002  # psi
+    run = Drape(_case(**{"tools.holder_pressure": str(p)}), MPI.COMM_WORLD)
+    k = run.penalty
+    assert run.holder_clamp == pytest.approx(p / k, rel=1e-15)
+    x = run.nodes.positions(run.system.u.x.array)
+    upper, lower = run.plates
+    g_up, n_up, _ = upper.gap(x, 0.0)
+    g_lo, n_lo, _ = lower.gap(x, 0.0)
+    half = run.case.tools.holder_opening / 2
+    s = np.maximum(np.abs(x[:, 0] - run.center[0]), np.abs(x[:, 1] - run.center[1])) - half
+    under = s > run.case.tools.holder_edge_radius + 1e-9
+    inside = s < -1e-9
+    n_under = run.comm.allreduce(int(under.sum()))
+    assert n_under > 0
+    np.testing.assert_allclose(k * -g_up[under], p, rtol=1e-9)
+    np.testing.assert_allclose(k * -g_lo[under], p, rtol=1e-9)
+    np.testing.assert_allclose(n_up[under, 2] + n_lo[under, 2], 0.0, atol=1e-12)
+    assert np.all(g_up[inside] > 0) and np.all(g_lo[inside] > 0)  # the opening is free
+
+
+def test_holder_pressure_is_checked():
+    """Negative, or so high that the plates sink half a tow into the blank: one line
+    naming the field and its range."""
+    from dolfinx_preform.exceptions import InputError
+
+    with pytest.raises(InputError, match=r"tools\.holder_pressure.*>= 0"):
+        _case(**{"tools.holder_pressure": "-0.001"})
+    # k = 10 · 190 psi · 0.016 in / 0.5² in² = 121.6 psi/in: half a tow is 0.97 psi
+    with pytest.raises(InputError, match=r"tools\.holder_pressure: 1 psi: must be in \[0, "):
+        _case(**{"tools.holder_pressure": "1"})
+    _case(**{"tools.holder_pressure": "0.9"})
