@@ -47,9 +47,10 @@ and a step that takes it inside ends the run with status ``limit``. Before this 
 the run went on until Newton failed. With the thesis shells' bending stiffness
 (``medium.bending_stiffness`` = 3.4e-6 lbf·in) the edge passes it at 2.129 in (drawn in
 0.94 in), with friction 0.3 on the zero-gap plates at 2.383 in (0.89 in), and with a
-holder pressure of 0.002 psi as well at 1.898 in (0.91 in, the symmetry broken by 15 %):
-the draw-in is what the inextensible tows need, and friction does not hold it back
-(``benchmarks/drape.py``, cell 1/2 in).
+holder pressure of 0.002 psi as well at 1.898 in (0.91 in, the symmetry broken by 15 %);
+with 0.02 psi and friction 0.3 the run reaches 2.5 in (edge drawn in 0.75 in, 0.12 in
+left on the plates), but the diagonal mirror and the 180° rotation break by 6.8 %
+(``benchmarks/drape.py``, cell 1/2 in; the last one ``pytest -m slow``).
 
 Contact is nodal penalty (:mod:`..solver.nodal`); the penalty rule is documented at
 :func:`penalty_stiffness`. Each converged step appends one row to ``history.csv``

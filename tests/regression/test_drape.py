@@ -195,3 +195,36 @@ def test_holder_pressure_is_checked():
     with pytest.raises(InputError, match=r"tools\.holder_pressure: 1 psi: must be in \[0, "):
         _case(**{"tools.holder_pressure": "1"})
     _case(**{"tools.holder_pressure": "0.9"})
+
+
+@pytest.mark.slow
+def test_clamped_drape_at_cell_1_2_reaches_2_5_in():
+    """``pytest -m slow``: the thesis drape at cell 1/2 in with the thesis shells' bending
+    stiffness (3.4e-6 lbf·in), friction 0.3 and a holder pressure of 0.02 psi reaches
+    2.5 in with every step converged (measured: 349 steps, 4034 Newton iterations, 54 s
+    on a loaded machine; edge drawn in 0.75 in, 0.12 in left on the plates). The pole
+    tows stay at 90° ± 1°, tow strains below 1e-3, kinetic and dissipated energy below
+    5 % of the punch work. Not met, and so not asserted: the exact symmetries (measured:
+    the diagonal mirror and the 180° rotation off by 6.8 %, the antidiagonal mirror by
+    0.2 %) and "no wrinkles" (indicator 43°); see the README."""
+    from mpi4py import MPI
+
+    case = load_case(
+        "drape",
+        overrides=[
+            "mesh.cell=0.5",
+            "medium.bending_stiffness=3.4e-6",
+            "tools.friction=0.3",
+            "tools.holder_pressure=0.02",
+        ],
+    )
+    run = Drape(case, MPI.COMM_WORLD)
+    out = run.run()
+    assert out.status == "completed", out.reason
+    last = out.history[-1]
+    assert last["penetration"] == pytest.approx(2.5)
+    assert abs(2 * last["pole_half_angle"] - 90.0) < 1.0
+    assert max(r["max_tow_strain"] for r in out.history) < 1e-3
+    assert last["kinetic_energy"] < 0.05 * last["punch_work"]
+    assert last["dissipated_energy"] < 0.05 * last["punch_work"]
+    assert run.holder_margin() > 0.0
