@@ -22,8 +22,9 @@ constraints, measures) and changes only the time integration:
   masses in x and y (lumped: yes), so the constraint force does no work.
 * **Stable step**: ``explicit.safety`` times the smallest of the tows' and the membrane's
   element steps (:func:`~..solver.explicit.stable_time_step`, with the mass scale) and
-  the contact's nodal step 2 √(m_i / (k a_i)); re-evaluated at every check (compressed
-  quads stiffen) and lowered if shorter.
+  the contact's nodal step 2 √(m_i / (k a_i)), and with ``medium.bending_stiffness`` the
+  hinges' flexural step (:func:`_bending_step`, at the flat start); the membrane's is
+  re-evaluated at every check (compressed quads stiffen) and lowered if shorter.
 * **Energies** (lbf·in): punch work W = ∫ F dd (F the punch force, trapezoid over the
   time steps), kinetic K = ½ vᵀ M v, damping D, internal U = elastic + penalty energy
   = W_f + W with W_f the work of f + f_c (the integrator's); the energy balance
@@ -214,8 +215,8 @@ def _bending_step(drape: Drape, mass: LumpedMass, safety: float) -> float:
     without it), s, collective: ω_max² ≤ max_i Σ_j |K_ij| / m_i (Gershgorin on M⁻¹ K, whose
     eigenvalues are those of M^-½ K M^-½) with K the hinge energy's tangent at the
     flat start and m the lumped mass (the selective mass only adds mass, so its
-    step is no shorter). For a flat square grid K ≈ 64 D / h⁴ · m / ρ_A, the flexural wave
-    of a plate: far slower than the tows or the contact at the fabric's D (reported)."""
+    step is no shorter). Measured on the reduced blank: the bound is 4.9 times the largest
+    eigenvalue, and at D = 3.4e-6 lbf·in the step is 400 times the contact's."""
     if drape.bending is None:
         return math.inf
     import dolfinx.fem as fem
