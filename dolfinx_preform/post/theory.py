@@ -52,6 +52,7 @@ from ..exceptions import InputError
 __all__ = [
     "box_stretches",
     "central_zone_length",
+    "diagonal_tow_drawin",
     "pin_jointed_half_angle",
     "pin_jointed_lock_elongation",
     "pin_jointed_net_on_sphere",
@@ -243,3 +244,49 @@ def _third_node(p1, p2, p0, R, a):
         return None
     cands = [q + s * np.sqrt(g2) * n for s in (1, -1)]
     return max(cands, key=lambda p: np.linalg.norm(p - p0))
+
+
+def diagonal_tow_drawin(
+    penetration: float,
+    punch_radius: float = 2.0,
+    half_opening: float = 3.0,
+    edge_radius: float = 0.1,
+) -> float:
+    """Draw-in (in) of the blank's corner at the end of an inextensible diagonal tow.
+
+    The hemisphere drape's tows run along the blank's diagonals, and the tow through the
+    pole lies in the diagonal's vertical plane (the diagonal mirror maps it onto itself).
+    Taut and inextensible, it wraps the punch (radius R, its top ``penetration`` d above
+    the plates' plane z = 0, where it touched the flat blank at the start), runs straight
+    along the common tangent to the upper plate's rounded entry edge (radius ρ, centre
+    (s_c + ρ, ρ) in the diagonal plane: s_c = √2 · ``half_opening`` is the opening's
+    corner, where :class:`~dolfinx_preform.tools.HolderPlate`'s plan distance is
+    Euclidean), wraps that edge and lies flat on the plates beyond. Its corner is drawn
+    in by the path's excess over the flat length s_c + ρ:
+
+        δ = (R + ρ) φ + √(|C₂ − C₁|² − (R + ρ)²) − (s_c + ρ),
+
+    C₁ = (0, d − R), C₂ = (s_c + ρ, ρ), φ the tangent's slope (the angle both arcs
+    turn through). Valid while the blank's corner stays on the plates (the drape's
+    ``holder_margin`` > 0) and the plates press with a negligible clamp p / k. The
+    simulated corner must come close: measured 0.724 in against this 0.727 in at 2.5 in
+    (cell 1/2 in, friction 0.3, holder pressure 0.02 psi), 0.205 against 0.202 in at
+    1.307 in on the thesis mesh. Units: in.
+    """
+    d = positive("penetration", penetration, "in")
+    R = positive("punch_radius", punch_radius, "in")
+    a = positive("half_opening", half_opening, "in")
+    rho = positive("edge_radius", edge_radius, "in")
+    sc = math.sqrt(2.0) * a
+    c1 = np.array([0.0, d - R])
+    c2 = np.array([sc + rho, rho])
+    D = c2 - c1
+    L = float(np.linalg.norm(D))
+    if L <= R + rho:
+        raise InputError(
+            "penetration", f"{d:g} in: the punch reaches the plates' edge (half opening {a:g} in)"
+        )
+    # the tangent's unit normal n (pointing up): n · (C₂ − C₁) = R + ρ
+    psi = math.atan2(D[1], D[0]) + math.acos((R + rho) / L)
+    phi = math.acos(min(1.0, math.sin(psi)))  # angle between n and the vertical
+    return (R + rho) * phi + math.sqrt(L * L - (R + rho) ** 2) - (sc + rho)

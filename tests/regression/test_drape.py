@@ -197,18 +197,9 @@ def test_holder_pressure_is_checked():
     _case(**{"tools.holder_pressure": "0.9"})
 
 
-@pytest.mark.slow
-def test_clamped_drape_at_cell_1_2_reaches_2_5_in():
-    """``pytest -m slow``: the thesis drape at cell 1/2 in with the thesis shells' bending
-    stiffness (3.4e-6 lbf·in), friction 0.3 and a holder pressure of 0.02 psi reaches
-    2.5 in with every step converged (measured: 349 steps, 4034 Newton iterations, 54 s
-    on a loaded machine; edge drawn in 0.75 in, 0.12 in left on the plates). The pole
-    tows stay at 90° ± 1°, tow strains below 1e-3, kinetic and dissipated energy below
-    5 % of the punch work. Not met, and so not asserted: the exact symmetries (measured:
-    the diagonal mirror and the 180° rotation off by 6.8 %, the antidiagonal mirror by
-    0.2 %) and "no wrinkles" (indicator 43°); see the README."""
-    from mpi4py import MPI
-
+def _clamped(compression_ratio: float):
+    """The clamped drape at cell 1/2 in to 2.5 in: the thesis shells' bending stiffness
+    (3.4e-6 lbf·in), friction 0.3, holder pressure 0.02 psi."""
     case = load_case(
         "drape",
         overrides=[
@@ -216,10 +207,16 @@ def test_clamped_drape_at_cell_1_2_reaches_2_5_in():
             "medium.bending_stiffness=3.4e-6",
             "tools.friction=0.3",
             "tools.holder_pressure=0.02",
+            f"tows.compression_ratio={compression_ratio!r}",
         ],
     )
     run = Drape(case, MPI.COMM_WORLD)
-    out = run.run()
+    return run, run.run()
+
+
+def _assert_clamped_drape_is_physical(run, out):
+    from dolfinx_preform.post.theory import diagonal_tow_drawin
+
     assert out.status == "completed", out.reason
     last = out.history[-1]
     assert last["penetration"] == pytest.approx(2.5)
@@ -228,3 +225,37 @@ def test_clamped_drape_at_cell_1_2_reaches_2_5_in():
     assert last["kinetic_energy"] < 0.05 * last["punch_work"]
     assert last["dissipated_energy"] < 0.05 * last["punch_work"]
     assert run.holder_margin() > 0.0
+    # the corners on the diagonal tows are drawn in as far as an inextensible tow over
+    # the punch and the plates' edge needs (0.727 in at 2.5 in; measured 0.723–0.724 in)
+    tl = run.case.tools
+    kinematic = diagonal_tow_drawin(
+        2.5, tl.punch_radius, tl.holder_opening / 2, tl.holder_edge_radius
+    )
+    assert last["drawin_corner_tow"] == pytest.approx(kinematic, rel=0.02)
+
+
+@pytest.mark.slow
+def test_clamped_drape_at_cell_1_2_reaches_2_5_in():
+    """``pytest -m slow``: with slack tows (the default) the clamped drape reaches 2.5 in
+    with every step converged (measured: 349 steps, 4034 Newton iterations, 54 s on a
+    loaded machine; edge drawn in 0.75 in, 0.12 in left on the plates). The pole tows
+    stay at 90° ± 1°, tow strains below 1e-3, kinetic and dissipated energy below 5 % of
+    the punch work, the diagonal tows' corners drawn in as the kinematics says. Not met,
+    and so not asserted: the exact symmetries (measured: the diagonal mirror and the 180°
+    rotation off by 6.8 %: a bifurcation that the holder's friction starts, see
+    :mod:`dolfinx_preform.cases.drape`) and "no wrinkles" (indicator 43°)."""
+    _assert_clamped_drape_is_physical(*_clamped(0.0))
+
+
+@pytest.mark.slow
+def test_clamped_drape_with_tows_in_compression_keeps_its_symmetries():
+    """``pytest -m slow``: tows that keep their EA in compression (as the thesis'
+    LS-DYNA trusses) reach 2.5 in with the same physics and keep the exact symmetries:
+    measured at the end 4.2e-7 (diagonal mirror), 1.2e-7 (180° rotation), serially, 166
+    steps, 3114 Newton iterations, 49 s. Along the way the error rises to 8e-5 during
+    the snaps at 2.28–2.41 in (the kinetic energy's peaks) and decays again; only the end
+    state is checked here."""
+    run, out = _clamped(1.0)
+    _assert_clamped_drape_is_physical(run, out)
+    errs = run.symmetry_errors()
+    assert max(errs[k] for k in ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")) < 1e-6

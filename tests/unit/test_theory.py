@@ -176,3 +176,69 @@ def test_pin_jointed_net_on_a_sphere_is_inextensible_and_sheared_off_the_generat
     # the four quadrants are mirror images (the net's own symmetry)
     assert shear[where[(10, -10)]] == pytest.approx(shear[where[(-10, 10)]], rel=1e-9)
     assert shear[where[(10, 10)]] == pytest.approx(shear[where[(10, -10)]], rel=1e-9)
+
+
+@pytest.mark.parametrize("d", [0.05, 0.7, 1.3, 2.0, 2.5])
+def test_diagonal_tow_drawin_is_the_shortest_taut_path_over_punch_and_edge(d):
+    """The closed form against a brute-force search: over a grid of the points where the
+    tow leaves the punch (angle φ₁ from the pole) and meets the plate's rounded edge
+    (angle φ₂ round it), the shortest path R φ₁ + |T₁ − T₂| + ρ φ₂ whose straight part
+    enters neither the punch nor the plate; the excess over s_c + ρ. The length is
+    stationary at the tangent, so the grid's error is second order (2e-3 rad, then 2e-5)."""
+    from dolfinx_preform.post.theory import diagonal_tow_drawin
+
+    R, a, rho = 2.0, 3.0, 0.1
+    sc = np.sqrt(2.0) * a
+    c1, c2 = np.array([0.0, d - R]), np.array([sc + rho, rho])
+    exact = diagonal_tow_drawin(d, R, a, rho)
+
+    def search(r1, r2):
+        p1, p2 = r1[:, None], r2[None, :]
+        t1 = np.stack(np.broadcast_arrays(R * np.sin(p1), d - R + R * np.cos(p1)), -1)
+        t2 = np.stack(np.broadcast_arrays(sc + rho - rho * np.sin(p2), rho - rho * np.cos(p2)), -1)
+
+        def dist(c):  # distance from c to each segment T1 T2
+            e = t2 - t1
+            s = np.clip(np.einsum("...i,...i", c - t1, e) / np.einsum("...i,...i", e, e), 0, 1)
+            return np.linalg.norm(t1 + s[..., None] * e - c, axis=-1)
+
+        ok = (dist(c1) >= R - 1e-12) & (dist(c2) >= rho - 1e-12)
+        length = R * p1 + np.linalg.norm(t2 - t1, axis=-1) + rho * p2 - (sc + rho)
+        length = np.where(ok, length, np.inf)
+        i, j = np.unravel_index(np.argmin(length), length.shape)
+        return length[i, j], r1[i], r2[j]
+
+    coarse = np.arange(0.0, np.pi / 2, 2e-3)
+    _l, q1, q2 = search(coarse, coarse)  # then 2e-5 rad round the coarse best
+    fine = np.arange(-4e-3, 4e-3, 2e-5)
+    length, _q1, _q2 = search(q1 + fine, np.maximum(q2 + fine, 0.0))
+    assert exact == pytest.approx(length, rel=1e-6, abs=1e-10)
+
+
+def test_diagonal_tow_drawin_without_an_edge_radius_is_the_point_tangent():
+    """ρ → 0: the tow runs from the punch's tangent straight to the opening's corner."""
+    from dolfinx_preform.post.theory import diagonal_tow_drawin
+
+    R, d, s = 2.0, 2.5, 3.0 * np.sqrt(2.0)
+    c = np.hypot(s, d - R)  # the corner's distance from the sphere's centre
+    beta = np.arctan2(s, R - d)  # its angle from the pole direction
+    point = R * (beta - np.arccos(R / c)) + np.sqrt(c * c - R * R) - s
+    assert diagonal_tow_drawin(d, R, 3.0, 1e-9) == pytest.approx(point, rel=1e-6)
+    assert diagonal_tow_drawin(1e-6, R, 3.0, 0.1) < 1e-9  # nothing drawn in at the start
+
+
+@pytest.mark.parametrize(
+    ("kw", "field"),
+    [
+        ({"penetration": -0.1}, "penetration"),
+        ({"penetration": 5.0, "punch_radius": 5.0}, "penetration"),
+        ({"penetration": 1.0, "edge_radius": 0.0}, "edge_radius"),
+        ({"penetration": 1.0, "punch_radius": float("nan")}, "punch_radius"),
+    ],
+)
+def test_diagonal_tow_drawin_checks_its_inputs(kw, field):
+    from dolfinx_preform.post.theory import diagonal_tow_drawin
+
+    with pytest.raises(InputError) as e:
+        diagonal_tow_drawin(**kw)
+    assert e.value.field == field
