@@ -594,6 +594,12 @@ class SolverConfig(_Model):
         description="implicit Newton load stepping, or the explicit central-difference "
         "reference solver (its settings in [explicit])",
     )
+    stall_iterations: int = _integer(
+        0,
+        "give a load step up (cut it back) once Newton's residual has not fallen below "
+        "half its best within this many iterations (0: off; run on to max_iterations)",
+        ge=0,
+    )
     growth: float = _real(1.5, "step growth factor after an easy step", gt=1)
     cutback: float = _real(0.5, "step factor after a failed step", gt=0, lt=1)
     easy_iterations: int = _integer(

@@ -126,7 +126,11 @@ class BiasExtension:
                 mip=case.solver.mip,
             )
         self._make_bcs()
-        self.newton = NewtonSolver(self.system, newton_options(case.solver))
+        self.newton = NewtonSolver(
+            self.system,
+            newton_options(case.solver),
+            stall_iterations=case.solver.stall_iterations,
+        )
         self._make_measures()
 
     # -- set-up ---------------------------------------------------------------------------

@@ -186,7 +186,11 @@ class UnitCellBiasExtension(BiasExtension):
             # pattern is kept from then on)
             self.system.J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
         self._make_bcs()
-        self.newton = NewtonSolver(self.system, newton_options(case.solver))
+        self.newton = NewtonSolver(
+            self.system,
+            newton_options(case.solver),
+            stall_iterations=case.solver.stall_iterations,
+        )
         self._make_measures()
 
     def _make_measures(self):

@@ -8,6 +8,17 @@ and relative residual tolerances, divergence test off
 option can be overridden by the caller (``options``) and from the PETSc command line /
 environment under the solver's unique prefix (``preform_<n>_``). The converged reason
 is always checked, never asserted.
+
+**Stalls** (``stall_iterations`` N > 0, off by default): Newton gives up as soon as its
+residual has not fallen below half its best earlier value within the last N iterations
+(reason ``STALLED``), instead of running on to the iteration limit. On the drape the
+failed steps are 2-cycles, the residual alternating between two values from the 6th–8th
+iteration on (the contact's active set switching); measured at cell 1/2 in (tows in
+compression, friction 0.3, holder pressure 0.02 psi, 2.5 in): 2119 instead of 3114
+iterations with N = 4, the punch-force curve moved by 1.4 % (relative L2), as much as
+halving ``loading.max_step`` moves it (1.4 %). The test replaces PETSc's default one
+(:meth:`NewtonSolver._converged`, which keeps its absolute, relative, step and
+divergence tests); with N = 0 PETSc's own runs.
 """
 
 from __future__ import annotations
@@ -104,9 +115,21 @@ class NewtonSolver:
             ``newton_defaults`` (keys without prefix); a value ``None`` removes a default
             option.
         prefix: options prefix; a unique ``preform_<n>_`` by default.
+        stall_iterations: N > 0 stops a solve whose residual has not fallen below half
+            its best earlier value within the last N iterations (reason ``STALLED``);
+            0 (default): PETSc's own convergence test.
     """
 
-    def __init__(self, system, options: dict | None = None, prefix: str | None = None):
+    def __init__(
+        self,
+        system,
+        options: dict | None = None,
+        prefix: str | None = None,
+        stall_iterations: int = 0,
+    ):
+        if int(stall_iterations) != stall_iterations or stall_iterations < 0:
+            raise ValueError(f"stall_iterations = {stall_iterations!r}: must be an integer >= 0")
+        self.stall_iterations = int(stall_iterations)
         self.system = system
         comm = system.Vs.mesh.comm
         self.prefix = prefix or f"preform_{next(_counter)}_"
@@ -121,18 +144,26 @@ class NewtonSolver:
                 opts[key] = v
         snes = PETSc.SNES().create(comm)
         snes.setOptionsPrefix(self.prefix)
-        snes.setFunction(system.residual, system.F.duplicate())
-        snes.setJacobian(system.jacobian, system.J)
+        self._callback_error: str | None = None
+        snes.setFunction(self._guarded(system.residual), system.F.duplicate())
+        snes.setJacobian(self._guarded(system.jacobian), system.J)
         snes.setFromOptions()
         snes.getKSP().setFromOptions()
         self._residuals: list[float] = []
         snes.setMonitor(lambda _s, _it, norm: self._residuals.append(float(norm)))
+        self._stalled = False
+        self._ttol = 0.0
+        self._fnorm0 = 0.0
+        self._fnorms: list[float] = []
+        if self.stall_iterations:
+            snes.setConvergenceTest(self._converged)
         self.snes = snes
         self.solve_time = 0.0  # seconds inside SNES (assembly callbacks included)
 
     def solve(self, x: PETSc.Vec) -> NewtonResult:
         """Solve F(x) = 0 from the initial guess x (updated in place)."""
         self._residuals = []
+        self._callback_error = None
         t0 = time.perf_counter()
         # SNES solves into a work vector: when a PETSc error aborts SNESSolve, the read
         # lock it put on its solution vector is never popped, and that vector can no longer
@@ -147,18 +178,66 @@ class NewtonSolver:
         except PETSc.Error as e:  # e.g. a zero pivot in the factorisation
             self._work = None
             its = self.snes.getIterationNumber()
-            return NewtonResult(False, f"PETSc error {e.ierr}", its, list(self._residuals))
+            why = f"PETSc error {e.ierr}"
+            if self._callback_error is not None:  # a Python exception in a callback
+                why += f" ({self._callback_error})"
+            return NewtonResult(False, why, its, list(self._residuals))
         finally:
             self.solve_time += time.perf_counter() - t0
         work.copy(x)
         code = self.snes.getConvergedReason()
         res = list(self._residuals)
         ok = code > 0 and all(math.isfinite(r) for r in res)
+        if self._stalled:
+            return NewtonResult(False, "STALLED", self.snes.getIterationNumber(), res)
         if ok:
             with x.localForm() as xl:
                 finite = bool(np.isfinite(xl.array_r).all())
             ok = x.getComm().tompi4py().allreduce(finite, op=MPI.LAND)
         return NewtonResult(ok, _reason_name(code), self.snes.getIterationNumber(), res)
+
+    def _guarded(self, callback):
+        """``callback`` for SNES, keeping the message of a Python exception it raises:
+        petsc4py turns that into PETSc error 101 and drops the text."""
+
+        def call(*args):
+            try:
+                return callback(*args)
+            except Exception as e:
+                self._callback_error = f"{type(e).__name__}: {e}"
+                raise
+
+        return call
+
+    def _converged(self, snes, it, norms):
+        """PETSc's default test (``SNESConvergedDefault``: absolute, relative, step and
+        divergence tolerances, NaN) plus the stall test; called by SNES each iteration
+        with (‖x‖, ‖Δx‖, ‖F‖). The iteration limit stays with SNES."""
+        R = PETSc.SNES.ConvergedReason
+        xnorm, snorm, fnorm = norms
+        rtol, atol, stol, _max_it = snes.getTolerances()
+        if it == 0:
+            self._stalled = False
+            self._ttol, self._fnorm0 = fnorm * rtol, fnorm
+            self._fnorms = []
+        self._fnorms.append(float(fnorm))  # its own list: SNES may monitor after the test
+        if not math.isfinite(fnorm):
+            return R.DIVERGED_FNORM_NAN
+        if fnorm < atol:
+            return R.CONVERGED_FNORM_ABS
+        if it:
+            if fnorm <= self._ttol:
+                return R.CONVERGED_FNORM_RELATIVE
+            if snorm < stol * xnorm:
+                return R.CONVERGED_SNORM_RELATIVE
+            divtol = snes.getDivergenceTolerance()
+            if divtol > 0 and fnorm > divtol * self._fnorm0:
+                return R.DIVERGED_DTOL
+        f, n = self._fnorms, self.stall_iterations
+        if it >= 2 * n and len(f) > n and min(f[-n:]) > 0.5 * min(f[:-n]):
+            self._stalled = True
+            return R.DIVERGED_DTOL
+        return R.ITERATING
 
     def destroy(self):
         self.snes.destroy()

@@ -1,0 +1,106 @@
+"""The Newton wrapper's stall test (``stall_iterations``) on a one-unknown toy system
+whose Newton iteration is known in closed form."""
+
+from types import SimpleNamespace
+
+import pytest
+from mpi4py import MPI
+
+from dolfinx_preform.solver.newton import NewtonSolver
+
+from petsc4py import PETSc  # isort: skip
+
+
+class Cubic:
+    """f(x) = x³ − 2x + 2 on COMM_SELF: Newton from x = 0 cycles 0 → 1 → 0 → … for ever
+    (f = 2, 1, 2, 1, …); from x = −2 it converges to the real root −1.7693."""
+
+    def __init__(self):
+        self.Vs = SimpleNamespace(mesh=SimpleNamespace(comm=MPI.COMM_SELF))
+        self.F = PETSc.Vec().createSeq(1, comm=MPI.COMM_SELF)
+        self.J = PETSc.Mat().createAIJ([1, 1], nnz=1, comm=MPI.COMM_SELF)
+        self.J.setUp()
+
+    def residual(self, _snes, x, F):
+        v = x.getArray(readonly=True)[0]
+        F.setValue(0, v**3 - 2 * v + 2)
+        F.assemble()
+
+    def jacobian(self, _snes, x, J, _P):
+        v = x.getArray(readonly=True)[0]
+        J.setValue(0, 0, 3 * v**2 - 2)
+        J.assemble()
+
+
+def _solve(x0, stall, max_it=20):
+    system = Cubic()
+    newton = NewtonSolver(system, {"snes_max_it": max_it}, stall_iterations=stall)
+    x = system.F.duplicate()
+    x.set(x0)
+    try:
+        return newton.solve(x), x.getArray()[0]
+    finally:
+        newton.destroy()
+
+
+def test_a_cycling_newton_runs_to_its_limit_without_the_stall_test():
+    res, _x = _solve(0.0, stall=0)
+    assert not res.converged and res.reason == "DIVERGED_MAX_IT"
+    assert res.iterations == 20
+    assert res.residuals[:4] == pytest.approx([2.0, 1.0, 2.0, 1.0])
+
+
+@pytest.mark.parametrize("n", [2, 3, 5])
+def test_the_stall_test_stops_a_cycle_after_2n_iterations(n):
+    """The residuals 2, 1, 2, 1, …: from iteration 2N on the last N never fall below half
+    the best before them (1), so the solve stops there, at iteration 2N."""
+    res, _x = _solve(0.0, stall=n)
+    assert not res.converged and res.reason == "STALLED"
+    assert res.iterations == 2 * n
+
+
+def test_the_stall_test_keeps_a_converging_solve_as_petsc_runs_it():
+    plain, x_plain = _solve(-2.0, stall=0)
+    watched, x_watched = _solve(-2.0, stall=2)
+    assert plain.converged and watched.converged
+    assert watched.reason == plain.reason and watched.iterations == plain.iterations
+    assert watched.residuals == plain.residuals
+    assert x_watched == x_plain
+    assert x_plain == pytest.approx(-1.769292354238631, rel=1e-9)  # the cubic's real root
+    assert abs(x_plain**3 - 2 * x_plain + 2) < 1e-9
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5])
+def test_stall_iterations_must_be_a_non_negative_integer(bad):
+    with pytest.raises(ValueError, match="stall_iterations"):
+        NewtonSolver(Cubic(), stall_iterations=bad)
+
+
+def test_stall_iterations_is_a_checked_case_key():
+    from dolfinx_preform.config import load_case
+    from dolfinx_preform.exceptions import InputError
+
+    assert load_case("drape", overrides=["solver.stall_iterations=4"]).solver.stall_iterations == 4
+    with pytest.raises(InputError, match=r"solver\.stall_iterations"):
+        load_case("drape", overrides=["solver.stall_iterations=-1"])
+    assert load_case("bias-extension").solver.stall_iterations == 0  # off by default
+
+
+def test_an_exception_in_a_callback_is_named_in_the_reason():
+    """petsc4py turns a Python exception in the residual into PETSc error 101; the
+    result keeps its message, so a failed step says what went wrong."""
+
+    class Broken(Cubic):
+        def residual(self, _snes, x, F):
+            raise FloatingPointError("a node left the tool's domain")
+
+    system = Broken()
+    newton = NewtonSolver(system)
+    x = system.F.duplicate()
+    x.set(0.0)
+    try:
+        res = newton.solve(x)
+    finally:
+        newton.destroy()
+    assert not res.converged
+    assert res.reason == "PETSc error 101 (FloatingPointError: a node left the tool's domain)"
