@@ -11,7 +11,9 @@ largest tow strain and tool penetration; the kinetic and dissipated energy share
 punch work; the wrinkling indicator; the symmetry errors (diagonal mirrors and 180°
 rotation exact, x/y mirrors approximate); the shear angle along the x axis through the
 pole on the punch against the pin-jointed net on the sphere
-(:func:`~dolfinx_preform.post.theory.pin_jointed_net_on_sphere`). Written to
+(:func:`~dolfinx_preform.post.theory.pin_jointed_net_on_sphere`); the draw-in of the
+corners on the diagonal tows against an inextensible tow's
+(:func:`~dolfinx_preform.post.theory.diagonal_tow_drawin`). Written to
 benchmarks/results/drape.json (merged by key); for the pictures run
 ``preform run drape --out DIR``.
 Units: in, lbf, lbf·in, s, degrees.
@@ -32,7 +34,7 @@ from mpi4py import MPI
 
 from dolfinx_preform.cases.drape import Drape
 from dolfinx_preform.config import load_case
-from dolfinx_preform.post.theory import pin_jointed_net_on_sphere
+from dolfinx_preform.post.theory import diagonal_tow_drawin, pin_jointed_net_on_sphere
 
 comm = MPI.COMM_WORLD
 HERE = Path(__file__).resolve().parent
@@ -116,6 +118,15 @@ def main():
         "max_wrinkling_deg": max((r["wrinkling"] for r in h), default=None),
         "bending_energy_share_final": run.bending_energy() / work if work else None,
         "holder_margin_in": run.holder_margin(),
+        "drawin_corner_tow_in": last.get("drawin_corner_tow"),
+        "drawin_corner_tow_kinematic_in": diagonal_tow_drawin(
+            outcome.final_elongation,
+            R,
+            case.tools.holder_opening / 2,
+            case.tools.holder_edge_radius,
+        )
+        if outcome.final_elongation > 0
+        else None,
         "symmetry_errors": run.symmetry_errors(),
         "axis_shear_vs_pin_jointed_net": [
             {"r_in": float(a), "shear_deg": float(b), "pin_jointed_deg": float(c)}

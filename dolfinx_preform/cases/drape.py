@@ -51,6 +51,20 @@ holder pressure of 0.002 psi as well at 1.898 in (0.91 in, the symmetry broken b
 with 0.02 psi and friction 0.3 the run reaches 2.5 in (edge drawn in 0.75 in, 0.12 in
 left on the plates), but the diagonal mirror and the 180° rotation break by 6.8 %
 (``benchmarks/drape.py``, cell 1/2 in; the last one ``pytest -m slow``).
+Where the holder holds the blank, the draw-in is kinematic: the corners at the ends of
+the diagonal tows come in as far as an inextensible tow over the punch and the plates'
+rounded edge needs (:func:`~..post.theory.diagonal_tow_drawin`: 0.727 in at 2.5 in,
+measured 0.724 in; 0.202 against 0.205 in at 1.31 in on the thesis mesh).
+
+**The symmetry and the holder's friction.** The bifurcation of the clamped run is
+started by the friction under the plates (measured at cell 1/2 in, holder pressure
+0.02 psi, slack tows): with friction 0.3 on the plates only, the diagonal mirror's error
+grows from 3e-11 at 0.97 in to 5 % at 1.53 in and ends at 7 %; with friction on the
+punch only it stays below 1e-10 (but the edge reaches the opening at 2.136 in); with no
+friction it stays at 4e-16 to 1.5 in. Tows that keep their EA in compression
+(``tows.compression_ratio`` = 1, as the thesis' LS-DYNA trusses) hold the symmetry: the
+same clamped run reaches 2.5 in symmetric to 4.2e-7, with bursts to 8e-5 during the
+snaps at 2.28–2.41 in that decay again (166 steps, 3114 Newton iterations, 49 s).
 
 Contact is nodal penalty (:mod:`..solver.nodal`); the penalty rule is documented at
 :func:`penalty_stiffness`. Each converged step appends one row to ``history.csv``
@@ -182,7 +196,9 @@ class Drape:
         self.inertia = BackwardEulerInertia(self.nodes, mass)
         self._symmetry()
         sys_.nodal_terms = [self.contact, self.inertia, self.spring]
-        self.newton = NewtonSolver(sys_, newton_options(case.solver))
+        self.newton = NewtonSolver(
+            sys_, newton_options(case.solver), stall_iterations=case.solver.stall_iterations
+        )
         self._make_measures()
 
     # -- set-up ---------------------------------------------------------------------------
