@@ -143,8 +143,11 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
 def drape_summary(run, outcome, setup_time: float) -> dict:
     """The ``summary.json`` entries both drape solvers write: status and reason, the final
     state, the largest tow strain and tool penetration (against the tow thickness), the
-    energy shares of the punch work, the holder margin, counts, timings, mesh, units and
-    the case. ``run`` is the :class:`~.drape.Drape` (the explicit run's own one). Collective.
+    energy shares of the punch work, the holder margin, the draw-in at the end (with the
+    kinematic draw-in of the diagonal tows' corners,
+    :func:`~..post.theory.diagonal_tow_drawin`), the largest wrinkling indicator, the
+    symmetry errors (:meth:`~.drape.Drape.symmetry_errors`), counts, timings, mesh, units
+    and the case. ``run`` is the :class:`~.drape.Drape` (the explicit run's own one). Collective.
     """
     case, comm = run.case, run.comm
     last = outcome.history[-1] if outcome.history else {}
@@ -167,6 +170,9 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "holder_pressure_psi": case.tools.holder_pressure,
         "holder_clamp_in": run.holder_clamp,
         "holder_margin": run.holder_margin(),
+        "drawin": _drawin(run, outcome, last),
+        "max_wrinkling": max((r["wrinkling"] for r in outcome.history), default=None),
+        "symmetry_errors": run.symmetry_errors(),
         "bending_energy": bending,
         "bending_energy_share": (bending / work) if work > 0 else None,
         "kinetic_energy_share": (last.get("kinetic_energy", 0.0) / work) if work > 0 else None,
@@ -184,6 +190,25 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "units": {**UNITS, "energy": "lbf·in", "penetration": "in"},
         "version": __version__,
         "parameters": case_to_dict(case),
+    }
+
+
+def _drawin(run, outcome, last) -> dict:
+    """The final draw-in (in) of the edge midpoints and the corners, and the corner
+    draw-in an inextensible diagonal tow needs at the final penetration."""
+    from ..post.theory import diagonal_tow_drawin
+
+    tl, d = run.case.tools, outcome.final_elongation
+    kinematic = (
+        diagonal_tow_drawin(d, tl.punch_radius, tl.holder_opening / 2, tl.holder_edge_radius)
+        if d > 0
+        else None
+    )
+    return {
+        "edge_midpoints": last.get("drawin_edge"),
+        "corners_on_tows": last.get("drawin_corner_tow"),
+        "corners_free": last.get("drawin_corner_free"),
+        "corners_on_tows_kinematic": kinematic,
     }
 
 
