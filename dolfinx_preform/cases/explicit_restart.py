@@ -171,6 +171,8 @@ def restore_integrator(integ, checkpoint: Path, meta: dict) -> bool:
     integ._interval, integ._next_refresh = int(m["interval"]), int(m["next_refresh"])
     integ._kinetic0 = float(m["kinetic0"])
     sums = np.asarray(m["local_sums"], dtype=float)
+    if sums.shape[1] < len(integ._local):  # a checkpoint from before the refresh term
+        sums = np.pad(sums, ((0, 0), (0, len(integ._local) - sums.shape[1])))
     if same:
         integ._local[:] = sums[integ.comm.rank]
     else:  # another partition: the totals on rank 0

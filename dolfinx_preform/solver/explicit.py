@@ -94,8 +94,10 @@ for 5 steps, 4.5 % for 25).
 internal W_int = Σ ½ (fₙ + fₙ₊₁) · Δu (work of the internal forces, all dofs), external
 W_ext = Σ ½ (rₙ + rₙ₊₁) · Δu at the prescribed dofs with the reaction r = M ü + α M v_r + f
 there, kinetic K = ½ vᵀ M v, damping D = Σ α (M v̄_r) · Δu (v̄_r the step's mean velocity
-relative to the clamps' motion, :meth:`CentralDifference.step`). Balance:
-W_ext = W_int + (K − K₀) + D up to the scheme's O(dt²) error (the leapfrog conserves
+relative to the clamps' motion, :meth:`CentralDifference.step`), and with the selective
+mass R = Σ ½ vᵀ (M_new − M_old) v, the kinetic energy its refreshes add without work
+(measured: 98 % of the drape reference's 1.1 % gap before it was booked). Balance:
+W_ext = W_int + (K − K₀) + D − R up to the scheme's O(dt²) error (the leapfrog conserves
 ½ v₋ᵀ M v₊ + U exactly for a linear system,
 :meth:`CentralDifference.staggered_kinetic_energy`).
 
@@ -888,27 +890,37 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
 @dataclass(frozen=True)
 class Energies:
     """Energies at a time (lbf·in): kinetic, work of the internal forces, external work
-    at the prescribed dofs, damping dissipation."""
+    at the prescribed dofs, damping dissipation; ``refresh``: the kinetic energy the
+    selective mass's refreshes added without work (Σ ½ vᵀ (M_new − M_old) v)."""
 
     kinetic: float
     internal: float
     external: float
     damping: float
     initial_kinetic: float = 0.0
+    refresh: float = 0.0
 
     @property
     def balance_error(self) -> float:
-        """|W_ext − W_int − (K − K₀) − D| relative to the largest of the terms."""
+        """|W_ext − W_int − (K − K₀) − D + R| relative to the largest of the terms (R the
+        refreshes' kinetic energy jumps)."""
         scale = max(
             abs(self.external),
             abs(self.internal),
             self.kinetic,
             self.initial_kinetic,
             abs(self.damping),
+            abs(self.refresh),
         )
         if scale == 0.0:
             return 0.0
-        gap = self.external - self.internal - (self.kinetic - self.initial_kinetic) - self.damping
+        gap = (
+            self.external
+            - self.internal
+            - (self.kinetic - self.initial_kinetic)
+            - self.damping
+            + self.refresh
+        )
         return abs(gap) / scale
 
     @property
@@ -978,7 +990,7 @@ class CentralDifference:
         self.a = np.zeros(n)
         self.t = 0.0
         self.steps = 0
-        self._local = np.zeros(3)  # W_int, W_ext, D (local sums)
+        self._local = np.zeros(4)  # W_int, W_ext, D, R (local sums; R: refresh jumps)
         self._kinetic0 = 0.0
         self._r = np.zeros(len(self.pdofs))
         self._g: np.ndarray | None = None  # the mass-harmonic extension of the rates
@@ -1098,7 +1110,10 @@ class CentralDifference:
         if self.steps % self.commit_every == 0:
             self.system.medium.commit()
         if self.steps >= self._next_refresh and hasattr(self.op, "refresh"):
+            k_old = 0.5 * _dot(self.v, self.op.times(self.v))
             lag = self.op.refresh()
+            # the mass follows the tows' turning: ½ vᵀ M v jumps without work; booked
+            loc[3] += 0.5 * _dot(self.v, self.op.times(self.v)) - k_old
             self._g = None
             self.a = self.op.accel(f1, ddlam)  # M changed: same force, new acceleration
             self._r = self.op.reaction(self.a, f1)
@@ -1110,7 +1125,7 @@ class CentralDifference:
     def energies(self) -> Energies:
         kin = 0.5 * _dot(self.v, self.op.times(self.v))
         loc = np.array([kin, *self._local])
-        tot = np.zeros(4)
+        tot = np.zeros(5)
         self.comm.Allreduce(loc, tot, op=MPI.SUM)
         return Energies(
             kinetic=tot[0],
@@ -1118,6 +1133,7 @@ class CentralDifference:
             external=tot[2],
             damping=tot[3],
             initial_kinetic=self._kinetic0,
+            refresh=tot[4],
         )
 
     def staggered_kinetic_energy(self, dt: float) -> float:

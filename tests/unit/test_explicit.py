@@ -309,6 +309,32 @@ def test_damped_run_with_moving_clamps_balances_its_energy(comm, selective):
     integ.destroy()
 
 
+def test_selective_mass_refreshes_are_booked_in_the_energy_balance(comm):
+    """A free strip spun about its centre (ω = 6 rad/s, about 20° over the run): its tows
+    turn, and each refresh of the selective mass re-aims the added mass and changes
+    ½ vᵀ M v without work. The balance books those jumps as R (Energies.refresh):
+    W_ext = W_int + ΔK + D − R. Without R the gap is the size of R (the drape reference's
+    1.1 % before it was booked); with it the balance is the scheme's. Measured: R =
+    −4.3 % of the initial kinetic energy, the unbooked gap 4.3 %, the balance with R
+    below 1e-4."""
+    system = _system(comm)
+    mass = SelectiveMass(system, lumped_mass(system), 2e-5)
+    n = system.n_owned // 3
+    X = system.Vs.tabulate_dof_coordinates()[:n]
+    v0 = np.zeros((n, 3))
+    v0[:, 0], v0[:, 1] = -6.0 * (X[:, 1] - 0.5), 6.0 * (X[:, 0] - 1.0)
+    integ = CentralDifference(system, mass, SmoothRamp(0.0, 1.0), refresh_every=5)
+    integ.start(0.0, v0=v0.ravel())
+    for _ in range(3000):
+        integ.step(2e-5)
+    e = integ.energies()
+    unbooked = abs(e.external - e.internal - (e.kinetic - e.initial_kinetic) - e.damping)
+    assert abs(e.refresh) > 1e-3 * e.initial_kinetic  # the refreshes did change K
+    assert e.balance_error < 1e-4, e
+    assert unbooked > 10 * e.balance_error * e.initial_kinetic
+    integ.destroy()
+
+
 # --- the explicit bias-extension case -------------------------------------------------------
 
 
