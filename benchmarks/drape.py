@@ -8,9 +8,10 @@ and reports: status and the penetration reached; steps, Newton iterations and th
 split of the wall time (load loop, residual and Jacobian assembly, the rest of Newton =
 linear solves); punch force at the thesis' 0.25 / 1.0 / 2.25 in and at the end; the
 largest tow strain and tool penetration; the kinetic and dissipated energy shares of the
-punch work; the wrinkling indicator; the symmetry errors (diagonal mirrors and 180°
-rotation exact, x/y mirrors approximate); the shear angle along the x axis through the
-pole on the punch against the pin-jointed net on the sphere
+punch work; why steps were rejected (counted by reason); the wrinkling indicator; the
+symmetry errors (diagonal mirrors and 180° rotation exact, x/y mirrors approximate);
+the shear angle along the x axis through the pole on the punch against the pin-jointed
+net on the sphere
 (:func:`~dolfinx_preform.post.theory.pin_jointed_net_on_sphere`); the draw-in of the
 corners on the diagonal tows against an inextensible tow's
 (:func:`~dolfinx_preform.post.theory.diagonal_tow_drawin`). Written to
@@ -22,8 +23,11 @@ Units: in, lbf, lbf·in, s, degrees.
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import json
+import logging
+import re
 from fractions import Fraction
 from pathlib import Path
 
@@ -66,6 +70,19 @@ def main():
             f"wrinkling {row['wrinkling']:.1f}°  {row['wall_time']:.1f} s"
         )
 
+    rejected = collections.Counter()  # why steps were cut back (the run logs each one)
+
+    class Rejections(logging.Handler):
+        def emit(self, record):
+            msg = record.getMessage()
+            if msg.startswith("step to "):
+                why = msg.split(" rejected: ", 1)[-1]
+                rejected[re.sub(r"after \d+ iterations", "after N iterations", why)] += 1
+
+    log = logging.getLogger("dolfinx_preform.cases.drape")
+    log.setLevel(logging.INFO)
+    log.addHandler(Rejections())
+    log.propagate = False
     outcome = run.run(on_step=progress, wall_budget=args.budget)
     h = outcome.history
     d = np.array([r["penetration"] for r in h])
@@ -97,6 +114,8 @@ def main():
         "steps": outcome.steps,
         "attempts": outcome.attempts,
         "newton_iterations": its,
+        "rejected_steps": dict(rejected),
+        "snes_rebuilds_after_petsc_errors": run.newton.rebuilds,
         "wall_load_loop_s": outcome.wall_time,
         "time_per_iteration_ms": 1e3 * outcome.wall_time / max(its, 1),
         "residual_assembly_ms_per_call": 1e3

@@ -23,6 +23,7 @@ divergence tests); with N = 0 PETSc's own runs.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import time
@@ -142,23 +143,29 @@ class NewtonSolver:
             key = f"{self.prefix}{k}"
             if not opts.hasName(key):  # the command line wins over the defaults
                 opts[key] = v
-        snes = PETSc.SNES().create(comm)
-        snes.setOptionsPrefix(self.prefix)
+        self._comm = comm
         self._callback_error: str | None = None
-        snes.setFunction(self._guarded(system.residual), system.F.duplicate())
-        snes.setJacobian(self._guarded(system.jacobian), system.J)
-        snes.setFromOptions()
-        snes.getKSP().setFromOptions()
         self._residuals: list[float] = []
-        snes.setMonitor(lambda _s, _it, norm: self._residuals.append(float(norm)))
         self._stalled = False
         self._ttol = 0.0
         self._fnorm0 = 0.0
         self._fnorms: list[float] = []
+        self.snes = self._make_snes()
+        self.rebuilds = 0  # SNES objects replaced after a PETSc error (see solve)
+        self.solve_time = 0.0  # seconds inside SNES (assembly callbacks included)
+
+    def _make_snes(self) -> PETSc.SNES:
+        system = self.system
+        snes = PETSc.SNES().create(self._comm)
+        snes.setOptionsPrefix(self.prefix)
+        snes.setFunction(self._guarded(system.residual), system.F.duplicate())
+        snes.setJacobian(self._guarded(system.jacobian), system.J)
+        snes.setFromOptions()
+        snes.getKSP().setFromOptions()
+        snes.setMonitor(lambda _s, _it, norm: self._residuals.append(float(norm)))
         if self.stall_iterations:
             snes.setConvergenceTest(self._converged)
-        self.snes = snes
-        self.solve_time = 0.0  # seconds inside SNES (assembly callbacks included)
+        return snes
 
     def solve(self, x: PETSc.Vec) -> NewtonResult:
         """Solve F(x) = 0 from the initial guess x (updated in place)."""
@@ -181,6 +188,11 @@ class NewtonSolver:
             why = f"PETSc error {e.ierr}"
             if self._callback_error is not None:  # a Python exception in a callback
                 why += f" ({self._callback_error})"
+            # the aborted SNESSolve leaves read locks on SNES's own vectors (the function
+            # vector, the line search's work vectors): every later solve would fail with
+            # PETSc error 73 in VecSet (measured on the thesis-mesh drape at 1.5976 in:
+            # every cutback then failed down to min_step). A fresh SNES, same options.
+            self._replace_snes()
             return NewtonResult(False, why, its, list(self._residuals))
         finally:
             self.solve_time += time.perf_counter() - t0
@@ -195,6 +207,13 @@ class NewtonSolver:
                 finite = bool(np.isfinite(xl.array_r).all())
             ok = x.getComm().tompi4py().allreduce(finite, op=MPI.LAND)
         return NewtonResult(ok, _reason_name(code), self.snes.getIterationNumber(), res)
+
+    def _replace_snes(self):
+        old = self.snes
+        self.snes = self._make_snes()
+        self.rebuilds += 1
+        with contextlib.suppress(PETSc.Error):
+            old.destroy()
 
     def _guarded(self, callback):
         """``callback`` for SNES, keeping the message of a Python exception it raises:

@@ -1,5 +1,5 @@
-"""The Newton wrapper's stall test (``stall_iterations``) on a one-unknown toy system
-whose Newton iteration is known in closed form."""
+"""The Newton wrapper on a one-unknown toy system whose Newton iteration is known in
+closed form: the stall test (``stall_iterations``), failures in the callbacks."""
 
 from types import SimpleNamespace
 
@@ -104,3 +104,35 @@ def test_an_exception_in_a_callback_is_named_in_the_reason():
         newton.destroy()
     assert not res.converged
     assert res.reason == "PETSc error 101 (FloatingPointError: a node left the tool's domain)"
+
+
+@pytest.mark.parametrize("call", [1, 2, 3])
+def test_a_solve_after_an_exception_inside_snes_still_works(call):
+    """An exception in the residual at its ``call``-th evaluation aborts that solve; the
+    next solves from the same start converge. Before the SNES was replaced after a PETSc
+    error, an exception after the first evaluation (calls 2, 3: inside SNES' iteration)
+    left SNES' own vectors locked, and every later solve failed with PETSc error 73 (as
+    the thesis-mesh drape did at 1.5976 in, down to min_step)."""
+
+    class Flaky(Cubic):
+        calls = 0
+
+        def residual(self, snes, x, F):
+            Flaky.calls += 1
+            if Flaky.calls == call:
+                raise RuntimeError("once")
+            super().residual(snes, x, F)
+
+    system = Flaky()
+    newton = NewtonSolver(system)
+    try:
+        results = []
+        for _ in range(3):
+            x = system.F.duplicate()
+            x.set(-2.0)
+            results.append(newton.solve(x))
+    finally:
+        newton.destroy()
+    assert not results[0].converged and "RuntimeError: once" in results[0].reason
+    assert all(r.converged and r.iterations == results[1].iterations for r in results[1:])
+    assert newton.rebuilds == 1
