@@ -96,14 +96,15 @@ def test_drape_reference_files_carry_their_provenance(name):
     assert prov["status"] == "completed"
     assert cols["penetration"][-1] == pytest.approx(prov["final_penetration"], rel=1e-12)
     assert np.all(np.diff(cols["penetration"]) > 0)
-    # the explicit energy balance W = U + K + D; measured in the reference: 0.26 % at most
-    # at its rows, 1.07 % at most over every check (every 50 time steps). Not the
-    # scheme's O(dt²): at mass scale 0.01 halving the step leaves it at 1.1 %, and the
-    # lumped mass balances to 7e-5 there (benchmarks/explicit_drape_convergence.py). The
-    # selective mass follows the tows' turning at each refresh, and a refresh changes
-    # ½ vᵀ M v without work: measured there, the 321 refreshes added 1.45e-9 lbf·in to
-    # it, 98 % of the gap at the end (1.48e-9). The earlier reference (no bending, mass
-    # scale 0.0003) had 0.28 % over every check.
+    # the explicit energy balance W = U + K + D − R (R: the kinetic energy the selective
+    # mass's refreshes add without work, booked by the integrator); measured in the
+    # reference (regenerated with R booked, the same trajectory to the last digit): 0.20 %
+    # at most at its rows, 1.10 % at most over every check (every 50 time steps; 0.26 % and
+    # 1.07 % before R was booked). At mass scale 0.01 the refreshes were 98 % of that
+    # run's 1.1 % gap, which halving the step did not change; booked, the run balances to
+    # 6.5e-4 (the lumped mass: 7e-5, benchmarks/explicit_drape_convergence.py). At the
+    # reference's 1e-4 they are not the cause, and what is left there is not yet found.
+    # The earlier reference (no bending, mass scale 0.0003) had 0.28 % over every check.
     assert np.max(cols["balance_error"]) < 1e-2
     assert prov["max_energy_balance_error"] < 2e-2
 
