@@ -87,8 +87,8 @@ def test_stall_iterations_is_a_checked_case_key():
 
 
 def test_an_exception_in_a_callback_is_named_in_the_reason():
-    """petsc4py turns a Python exception in the residual into PETSc error 101; the
-    result keeps its message, so a failed step says what went wrong."""
+    """petsc4py turns a Python exception in the residual into a PETSc error and drops its
+    text; the result keeps the message, so a failed step says what went wrong."""
 
     class Broken(Cubic):
         def residual(self, _snes, x, F):
@@ -103,7 +103,9 @@ def test_an_exception_in_a_callback_is_named_in_the_reason():
     finally:
         newton.destroy()
     assert not res.converged
-    assert res.reason == "PETSc error 101 (FloatingPointError: a node left the tool's domain)"
+    # the code is 101 (PETSC_ERR_PYTHON) with petsc4py 3.26, -1 with Debian's 3.22
+    assert res.reason.startswith("PETSc error ")
+    assert res.reason.endswith(" (FloatingPointError: a node left the tool's domain)")
 
 
 @pytest.mark.parametrize("call", [1, 2, 3])
