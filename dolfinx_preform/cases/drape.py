@@ -64,7 +64,10 @@ punch only it stays below 1e-10 (but the edge reaches the opening at 2.136 in); 
 friction it stays at 4e-16 to 1.5 in. Tows that keep their EA in compression
 (``tows.compression_ratio`` = 1, as the thesis' LS-DYNA trusses) hold the symmetry: the
 same clamped run reaches 2.5 in symmetric to 4.2e-7, with bursts to 8e-5 during the
-snaps at 2.28–2.41 in that decay again (166 steps, 3114 Newton iterations, 49 s).
+snaps at 2.28–2.41 in that decay again (166 steps, 3114 Newton iterations, 49 s). At
+cell 1/4 in the same set-up breaks the diagonal mirror from 0.85 in on (6 % at 1.5 in),
+and on the thesis mesh the run wrinkles (indicator 55–81°), breaks the symmetry by 3–8 %
+and lets the edge into the opening at 2.28 in (0.02 psi) and 2.38 in (0.05 psi).
 
 Contact is nodal penalty (:mod:`..solver.nodal`); the penalty rule is documented at
 :func:`penalty_stiffness`. Each converged step appends one row to ``history.csv``
