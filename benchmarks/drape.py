@@ -23,11 +23,8 @@ Units: in, lbf, lbf·in, s, degrees.
 from __future__ import annotations
 
 import argparse
-import collections
 import contextlib
 import json
-import logging
-import re
 from fractions import Fraction
 from pathlib import Path
 
@@ -38,7 +35,7 @@ from mpi4py import MPI
 
 from dolfinx_preform.cases.drape import Drape
 from dolfinx_preform.config import load_case
-from dolfinx_preform.post.theory import diagonal_tow_drawin, pin_jointed_net_on_sphere
+from dolfinx_preform.post.theory import pin_jointed_net_on_sphere
 
 comm = MPI.COMM_WORLD
 HERE = Path(__file__).resolve().parent
@@ -70,19 +67,6 @@ def main():
             f"wrinkling {row['wrinkling']:.1f}°  {row['wall_time']:.1f} s"
         )
 
-    rejected = collections.Counter()  # why steps were cut back (the run logs each one)
-
-    class Rejections(logging.Handler):
-        def emit(self, record):
-            msg = record.getMessage()
-            if msg.startswith("step to "):
-                why = msg.split(" rejected: ", 1)[-1]
-                rejected[re.sub(r"after \d+ iterations", "after N iterations", why)] += 1
-
-    log = logging.getLogger("dolfinx_preform.cases.drape")
-    log.setLevel(logging.INFO)
-    log.addHandler(Rejections())
-    log.propagate = False
     outcome = run.run(on_step=progress, wall_budget=args.budget)
     h = outcome.history
     d = np.array([r["penetration"] for r in h])
@@ -114,7 +98,7 @@ def main():
         "steps": outcome.steps,
         "attempts": outcome.attempts,
         "newton_iterations": its,
-        "rejected_steps": dict(rejected),
+        "rejected_steps": outcome.rejections,
         "snes_rebuilds_after_petsc_errors": run.newton.rebuilds,
         "wall_load_loop_s": outcome.wall_time,
         "time_per_iteration_ms": 1e3 * outcome.wall_time / max(its, 1),
@@ -138,12 +122,7 @@ def main():
         "bending_energy_share_final": run.bending_energy() / work if work else None,
         "holder_margin_in": run.holder_margin(),
         "drawin_corner_tow_in": last.get("drawin_corner_tow"),
-        "drawin_corner_tow_kinematic_in": diagonal_tow_drawin(
-            outcome.final_elongation,
-            R,
-            case.tools.holder_opening / 2,
-            case.tools.holder_edge_radius,
-        )
+        "drawin_corner_tow_kinematic_in": run.kinematic_corner_drawin(outcome.final_elongation)
         if outcome.final_elongation > 0
         else None,
         "symmetry_errors": run.symmetry_errors(),

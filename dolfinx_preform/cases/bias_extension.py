@@ -39,6 +39,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -93,6 +94,15 @@ class RunOutcome:
     attempts: int
     wall_time: float
     history: list[dict] = field(default_factory=list)
+    #: why load steps were rejected (cut back), counted by reason with the iteration
+    #: count taken out (since the run, or its restart, began)
+    rejections: dict[str, int] = field(default_factory=dict)
+
+
+def count_rejection(rejections: dict[str, int], why: str):
+    """Count one rejected step under its reason, ``after N iterations`` made generic."""
+    key = re.sub(r"after \d+ iterations", "after N iterations", why)
+    rejections[key] = rejections.get(key, 0) + 1
 
 
 class BiasExtension:
@@ -305,6 +315,7 @@ class BiasExtension:
         t0 = time.perf_counter()
         step, total_its, attempts_total = 0, 0, 0
         history: list[dict] = []
+        rejections: dict[str, int] = {}
         last_reason = ""
         last_min_cj = 1.0
         if resume is not None:  # go on from a checkpoint
@@ -342,6 +353,7 @@ class BiasExtension:
                     suggested = 0.7 * frac * (target - ctl.load)
             if not ok:
                 last_reason = why
+                count_rejection(rejections, why)
                 log.info("step to %.5f rejected: %s", target, why)
                 predictor = False
                 if not ctl.reject(suggested):
@@ -417,6 +429,7 @@ class BiasExtension:
             attempts=attempts_total,
             wall_time=time.perf_counter() - t0,
             history=history,
+            rejections=rejections,
         )
 
 

@@ -96,6 +96,7 @@ from ..tools import HolderPlate, Sphere
 from .bias_extension import (
     RunOutcome,
     build_checkerboard,
+    count_rejection,
     newton_options,
     solve_step,
     tow_section,
@@ -349,6 +350,17 @@ class Drape:
         local = float((np.abs(x - self.center).max(axis=1) - half).min(initial=np.inf))
         return self.comm.allreduce(local, op=MPI.MIN)
 
+    def kinematic_corner_drawin(self, penetration: float) -> float:
+        """The draw-in (in) an inextensible diagonal tow needs at its corner at this
+        punch ``penetration`` (in), for this case's tools
+        (:func:`~..post.theory.diagonal_tow_drawin`); compare ``drawin_corner_tow``."""
+        from ..post.theory import diagonal_tow_drawin
+
+        tl = self.case.tools
+        return diagonal_tow_drawin(
+            penetration, tl.punch_radius, tl.holder_opening / 2, tl.holder_edge_radius
+        )
+
     def gathered_nodes(self) -> tuple[np.ndarray, np.ndarray]:
         """(X, u) of every node of the blank on every rank (reference positions and
         displacements, in)."""
@@ -497,6 +509,7 @@ class Drape:
         t0 = time.perf_counter()
         step = total_its = attempts_total = attempts = 0
         history: list[dict] = []
+        rejections: dict[str, int] = {}
         work = diss = 0.0
         force_n = 0.0
         status, reason = "completed", f"reached penetration {ld.max_penetration:g} in"
@@ -529,6 +542,7 @@ class Drape:
                 if min_cj <= 0.0:
                     ok, why = False, f"a quad turned non-convex (corner area ratio {min_cj:.3g})"
             if not ok:
+                count_rejection(rejections, why)
                 log.info("step to %.5f in rejected: %s", target, why)
                 if not ctl.reject():
                     status = "failed"
@@ -608,6 +622,7 @@ class Drape:
             attempts=attempts_total,
             wall_time=time.perf_counter() - t0,
             history=history,
+            rejections=rejections,
         )
 
 

@@ -196,14 +196,8 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
 def _drawin(run, outcome, last) -> dict:
     """The final draw-in (in) of the edge midpoints and the corners, and the corner
     draw-in an inextensible diagonal tow needs at the final penetration."""
-    from ..post.theory import diagonal_tow_drawin
-
-    tl, d = run.case.tools, outcome.final_elongation
-    kinematic = (
-        diagonal_tow_drawin(d, tl.punch_radius, tl.holder_opening / 2, tl.holder_edge_radius)
-        if d > 0
-        else None
-    )
+    d = outcome.final_elongation
+    kinematic = run.kinematic_corner_drawin(d) if d > 0 else None
     return {
         "edge_midpoints": last.get("drawin_edge"),
         "corners_on_tows": last.get("drawin_corner_tow"),

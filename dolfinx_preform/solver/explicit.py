@@ -96,7 +96,8 @@ W_ext = Σ ½ (rₙ + rₙ₊₁) · Δu at the prescribed dofs with the reactio
 there, kinetic K = ½ vᵀ M v, damping D = Σ α (M v̄_r) · Δu (v̄_r the step's mean velocity
 relative to the clamps' motion, :meth:`CentralDifference.step`), and with the selective
 mass R = Σ ½ vᵀ (M_new − M_old) v, the kinetic energy its refreshes add without work
-(measured: 98 % of the drape reference's 1.1 % gap before it was booked). Balance:
+(measured on the reduced drape at mass scale 0.01: 98 % of its 1.1 % gap, 6.5e-4 left
+once booked; at the drape reference's 1e-4 it is not what is left). Balance:
 W_ext = W_int + (K − K₀) + D − R up to the scheme's O(dt²) error (the leapfrog conserves
 ½ v₋ᵀ M v₊ + U exactly for a linear system,
 :meth:`CentralDifference.staggered_kinetic_energy`).
@@ -1042,7 +1043,7 @@ class CentralDifference:
         self.a = self.op.accel(self.f, ddlam)
         self._r = self.op.reaction(self.a, self.f)
         self._local[:] = 0.0
-        self._kinetic0 = self.comm.allreduce(0.5 * _dot(self.v, self.op.times(self.v)))
+        self._kinetic0 = self.comm.allreduce(self._kinetic_local())
 
     def harmonic_rates(self) -> np.ndarray:
         """g: the prescribed dofs' rates, extended to the free dofs with M g = 0 on the free
@@ -1110,10 +1111,10 @@ class CentralDifference:
         if self.steps % self.commit_every == 0:
             self.system.medium.commit()
         if self.steps >= self._next_refresh and hasattr(self.op, "refresh"):
-            k_old = 0.5 * _dot(self.v, self.op.times(self.v))
+            k_old = self._kinetic_local()
             lag = self.op.refresh()
             # the mass follows the tows' turning: ½ vᵀ M v jumps without work; booked
-            loc[3] += 0.5 * _dot(self.v, self.op.times(self.v)) - k_old
+            loc[3] += self._kinetic_local() - k_old
             self._g = None
             self.a = self.op.accel(f1, ddlam)  # M changed: same force, new acceleration
             self._r = self.op.reaction(self.a, f1)
@@ -1122,9 +1123,12 @@ class CentralDifference:
             self._next_refresh = self.steps + self._interval
 
     # -- reductions (collective) -------------------------------------------------------
+    def _kinetic_local(self) -> float:
+        """This rank's share of ½ vᵀ M v (lbf·in)."""
+        return 0.5 * _dot(self.v, self.op.times(self.v))
+
     def energies(self) -> Energies:
-        kin = 0.5 * _dot(self.v, self.op.times(self.v))
-        loc = np.array([kin, *self._local])
+        loc = np.array([self._kinetic_local(), *self._local])
         tot = np.zeros(5)
         self.comm.Allreduce(loc, tot, op=MPI.SUM)
         return Energies(

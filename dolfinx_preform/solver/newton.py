@@ -147,9 +147,7 @@ class NewtonSolver:
         self._callback_error: str | None = None
         self._residuals: list[float] = []
         self._stalled = False
-        self._ttol = 0.0
-        self._fnorm0 = 0.0
-        self._fnorms: list[float] = []
+        self._fnorms: list[float] = []  # ‖F‖ per iteration, for the stall test
         self.snes = self._make_snes()
         self.rebuilds = 0  # SNES objects replaced after a PETSc error (see solve)
         self.solve_time = 0.0  # seconds inside SNES (assembly callbacks included)
@@ -217,7 +215,8 @@ class NewtonSolver:
 
     def _guarded(self, callback):
         """``callback`` for SNES, keeping the message of a Python exception it raises:
-        petsc4py turns that into PETSc error 101 and drops the text."""
+        petsc4py turns that into a PETSc error (101 in 3.26, -1 in Debian's 3.22) and
+        drops the text."""
 
         def call(*args):
             try:
@@ -237,23 +236,22 @@ class NewtonSolver:
         rtol, atol, stol, _max_it = snes.getTolerances()
         if it == 0:
             self._stalled = False
-            self._ttol, self._fnorm0 = fnorm * rtol, fnorm
             self._fnorms = []
         self._fnorms.append(float(fnorm))  # its own list: SNES may monitor after the test
+        f, n = self._fnorms, self.stall_iterations
         if not math.isfinite(fnorm):
             return R.DIVERGED_FNORM_NAN
         if fnorm < atol:
             return R.CONVERGED_FNORM_ABS
         if it:
-            if fnorm <= self._ttol:
+            if fnorm <= rtol * f[0]:
                 return R.CONVERGED_FNORM_RELATIVE
             if snorm < stol * xnorm:
                 return R.CONVERGED_SNORM_RELATIVE
             divtol = snes.getDivergenceTolerance()
-            if divtol > 0 and fnorm > divtol * self._fnorm0:
+            if divtol > 0 and fnorm > divtol * f[0]:
                 return R.DIVERGED_DTOL
-        f, n = self._fnorms, self.stall_iterations
-        if it >= 2 * n and len(f) > n and min(f[-n:]) > 0.5 * min(f[:-n]):
+        if it >= 2 * n and min(f[-n:]) > 0.5 * min(f[:-n]):
             self._stalled = True
             return R.DIVERGED_DTOL
         return R.ITERATING

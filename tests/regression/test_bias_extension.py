@@ -38,6 +38,9 @@ def test_runs_validly_to_its_kinematic_limit(reduced_run):
     assert all(r["min_jacobian"] > 0 for r in outcome.history)  # every quad convex
     assert all(r["min_qp_jacobian"] >= 0.01 for r in outcome.history)
     assert all(r["newton_iterations"] <= 30 for r in outcome.history)
+    # the cut-back attempts are counted under their reasons; the limit's own is one
+    assert sum(outcome.rejections.values()) == outcome.attempts - outcome.steps
+    assert any("non-convex" in k for k in outcome.rejections)
 
 
 def test_center_angle_follows_pin_jointed_theory_then_jams(reduced_run):

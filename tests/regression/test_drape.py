@@ -35,6 +35,9 @@ def test_reduced_drape_converges_and_is_physical(reduced):
     assert outcome.status == "completed", outcome.reason
     h = outcome.history
     assert h[-1]["penetration"] == pytest.approx(0.2)
+    # every attempt that was not accepted is counted under its reason
+    assert sum(outcome.rejections.values()) == outcome.attempts - outcome.steps
+    assert all("after N iterations" in k or "Newton" not in k for k in outcome.rejections)
     assert all(r["min_jacobian"] > 0 for r in h)  # every quad convex
     assert all(r["max_tow_strain"] < 1e-3 for r in h)  # issue 4: no tow strains > 1e-3
     assert all(r["max_tool_penetration"] < 0.016 for r in h)  # below the tow thickness
@@ -223,8 +226,6 @@ def _clamped(compression_ratio: float):
 
 
 def _assert_clamped_drape_is_physical(run, out):
-    from dolfinx_preform.post.theory import diagonal_tow_drawin
-
     assert out.status == "completed", out.reason
     last = out.history[-1]
     assert last["penetration"] == pytest.approx(2.5)
@@ -235,10 +236,7 @@ def _assert_clamped_drape_is_physical(run, out):
     assert run.holder_margin() > 0.0
     # the corners on the diagonal tows are drawn in as far as an inextensible tow over
     # the punch and the plates' edge needs (0.727 in at 2.5 in; measured 0.723–0.724 in)
-    tl = run.case.tools
-    kinematic = diagonal_tow_drawin(
-        2.5, tl.punch_radius, tl.holder_opening / 2, tl.holder_edge_radius
-    )
+    kinematic = run.kinematic_corner_drawin(2.5)
     assert last["drawin_corner_tow"] == pytest.approx(kinematic, rel=0.02)
 
 
