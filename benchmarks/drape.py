@@ -119,8 +119,14 @@ def main():
         "kinetic_energy_share_final": last.get("kinetic_energy", 0) / work if work else None,
         "dissipated_energy_share_final": last.get("dissipated_energy", 0) / work if work else None,
         "max_wrinkling_deg": max((r["wrinkling"] for r in h), default=None),
+        # the indicator over the free blank only (Drape.wrinkling_field); records without
+        # this key counted the shells folded over the plates' edge as well
+        "wrinkling_indicator": "free blank",
         "bending_energy_share_final": run.bending_energy() / work if work else None,
         "holder_margin_in": run.holder_margin(),
+        "edge_entered_opening_at_in": next(
+            (r["penetration"] for r in h if r["holder_margin"] <= 0.0), None
+        ),
         "drawin_corner_tow_in": last.get("drawin_corner_tow"),
         "drawin_corner_tow_kinematic_in": run.kinematic_corner_drawin(outcome.final_elongation)
         if outcome.final_elongation > 0

@@ -857,6 +857,11 @@ class DrapeLoadingConfig(_Model):
     max_step: float = _real(0.1, "largest punch increment, in", gt=0)
     punch_speed: float = _real(1.0, "punch speed, in/s", gt=0)
     mass_scale: float = _real(1.0, "factor on the preform's lumped mass", gt=0)
+    stop_at_opening: bool = _flag(
+        True,
+        "end the run (status limit) once the blank's edge is drawn into the holder "
+        "opening (false: go on, the edge then hangs free inside the opening)",
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> DrapeLoadingConfig:

@@ -122,12 +122,15 @@ HISTORY_COLUMNS = [
     "drawin_edge",  # inward draw-in of the edge midpoints (in)
     "drawin_corner_tow",  # of the corners (0, 0), (L, W), which tows end at (in)
     "drawin_corner_free",  # of the corners (L, 0), (0, W), on no tow (in)
+    "holder_margin",  # plan distance of the blank's edge from the opening (in; < 0 inside)
     "punch_work",  # ∫ punch_force dd (lbf·in)
     "kinetic_energy",  # lbf·in
     "dissipated_energy",  # backward Euler's ½ Δvᵀ M Δv, summed (lbf·in)
     "attempts",
     "wall_time",
 ]
+#: the columns :meth:`Drape.measures` gives, in order (also the explicit drape's)
+MEASURED = HISTORY_COLUMNS[6:14]
 
 
 def penalty_stiffness(case) -> float:
@@ -266,13 +269,18 @@ class Drape:
     def _nodal_u(self) -> np.ndarray:
         return self.system.u.x.array[: 3 * self.nodes.n_owned].reshape(-1, 3)
 
-    def wrinkling(self) -> float:
-        """Wrinkling indicator (deg): the largest angle between a shell's normal and the
-        mean normal at one of its nodes, over the shells not touching the punch.
+    def wrinkling_field(self) -> np.ndarray:
+        """Per owned shell, the largest angle (deg) between its normal and the mean
+        normal at one of its nodes; NaN off the free blank, which is the shells none of
+        whose nodes touches a tool (gap ≤ 1e-3 h to the punch or a plate) or shares a
+        shell with a node that does. Its maximum is the wrinkling indicator.
 
         A smooth surface of curvature radius ρ gives about (h / 2ρ) · 180/π (2.4° for the
         punch's 2 in at h = 1/6 in; 0 flat); wrinkles at the scale of the mesh (normals
-        alternating from shell to shell) give tens of degrees.
+        alternating from shell to shell) give tens of degrees. The ring of shells next to
+        a contact is left out because the blank folds there over the tools' edges (the
+        plates' inner edge, ``tools.holder_edge_radius`` = 0.1 in, is rounded over less
+        than one shell of the thesis mesh): a fold the tool imposes, not a wrinkle.
         """
         mesh = self.preform.membrane
         n_local = mesh.topology.index_map(2).size_local
@@ -280,21 +288,36 @@ class Drape:
         x = x[:n_local]
         nrm = np.cross(x[:, 3] - x[:, 0], x[:, 2] - x[:, 1])
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-        V = self.system.Vs
-        acc = fem.Function(V)
-        dofs = V.dofmap.list[:n_local]
-        arr = acc.x.array.reshape(-1, 3)
-        np.add.at(arr, dofs.ravel(), np.repeat(nrm, dofs.shape[1], axis=0))
-        acc.x.scatter_reverse(_add())
-        acc.x.scatter_forward()
-        mean = acc.x.array.reshape(-1, 3)
+        dofs = self.system.Vs.dofmap.list[:n_local]
+        mean = self._node_sum(dofs, nrm)
         mean = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
         cosang = np.einsum("ckj,cj->ck", mean[dofs], nrm)
         ang = np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0))).max(axis=1)
-        g, _n, _H = self.punch.gap(x.reshape(-1, 3), self._load)
-        off = (g.reshape(-1, 4) > 1e-3 * self.spec.hx).all(axis=1)
-        local = float(ang[off].max()) if off.any() else 0.0
+        tol = 1e-3 * self.spec.hx
+        touch = np.zeros(len(x), bool)
+        for tool in (self.punch, *self.plates):
+            g, _n, _H = tool.gap(x.reshape(-1, 3), self._load)
+            touch |= (g.reshape(-1, 4) <= tol).any(axis=1)
+        near = self._node_sum(dofs, np.repeat(touch[:, None], 3, axis=1).astype(float))[:, 0]
+        free = ~(near[dofs] > 0.0).any(axis=1)
+        return np.where(free, ang, np.nan)
+
+    def wrinkling(self) -> float:
+        """The wrinkling indicator (deg): the largest of :meth:`wrinkling_field` (0 if no
+        shell is free). Collective."""
+        ang = self.wrinkling_field()
+        local = float(np.nanmax(ang)) if np.isfinite(ang).any() else 0.0
         return self.comm.allreduce(local, op=MPI.MAX)
+
+    def _node_sum(self, dofs: np.ndarray, per_cell: np.ndarray) -> np.ndarray:
+        """Σ over the owned shells at each node (ghosts included, summed over ranks) of
+        a 3-vector per shell; (nodes, 3)."""
+        acc = fem.Function(self.system.Vs)
+        arr = acc.x.array.reshape(-1, 3)
+        np.add.at(arr, dofs.ravel(), np.repeat(per_cell, dofs.shape[1], axis=0))
+        acc.x.scatter_reverse(_add())
+        acc.x.scatter_forward()
+        return acc.x.array.reshape(-1, 3)
 
     def measures(self, min_jacobian: float | None = None) -> dict[str, float]:
         """The history's measures of the current state; ``min_jacobian``, when the
@@ -321,6 +344,7 @@ class Drape:
             "max_tow_strain": comm.allreduce(float(tow_eps.max(initial=-np.inf)), op=MPI.MAX),
             "max_tool_penetration": self.contact.max_penetration(u, self._load),
             "wrinkling": self.wrinkling(),
+            "holder_margin": self.holder_margin(),
         }
         for key, sel in self._drawin.items():
             radial = self.nodes.X[sel, :2] - self.center
@@ -566,7 +590,7 @@ class Drape:
                 "penetration": target,
                 **{k: m[k] for k in ("punch_force", "pole_half_angle", "max_shear_angle")},
                 "newton_iterations": res.iterations,
-                **{k: m[k] for k in HISTORY_COLUMNS[6:13]},
+                **{k: m[k] for k in MEASURED},
                 "punch_work": work,
                 "kinetic_energy": kin,
                 "dissipated_energy": diss,
@@ -598,13 +622,15 @@ class Drape:
                     history=history,
                 )
                 checkpoint(self, state, u_n)
-            margin = self.holder_margin()
-            if margin <= 0.0:
+            margin = row["holder_margin"]
+            if margin <= 0.0 < (history[-2]["holder_margin"] if len(history) > 1 else 1.0):
+                log.info("the blank's edge entered the holder opening at %.5g in", ctl.load)
+            if margin <= 0.0 and ld.stop_at_opening:
                 status = "limit"
                 reason = (
                     f"the blank's edge was drawn {-margin:.3g} in into the holder opening at "
                     f"penetration {ctl.load:.5g} in: the holder no longer holds it there "
-                    "(it draws the blank in freely unless tools.friction > 0)"
+                    "(loading.stop_at_opening = false goes on)"
                 )
                 break
             spent = self.comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)

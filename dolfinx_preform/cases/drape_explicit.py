@@ -75,7 +75,7 @@ from ..solver.explicit import (
     stable_time_step,
 )
 from .bias_extension import RunOutcome
-from .drape import HISTORY_COLUMNS, Drape
+from .drape import HISTORY_COLUMNS, MEASURED, Drape
 
 __all__ = [
     "DRAPE_ENERGY_COLUMNS",
@@ -526,7 +526,7 @@ class ExplicitDrape:
             "penetration": self.system._load,
             **{k: m[k] for k in ("punch_force", "pole_half_angle", "max_shear_angle")},
             "newton_iterations": 0,
-            **{k: m[k] for k in HISTORY_COLUMNS[6:13]},
+            **{k: m[k] for k in MEASURED},
             "punch_work": e["punch_work"],
             "kinetic_energy": e["kinetic"],
             "dissipated_energy": e["damping"],

@@ -143,7 +143,8 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
 def drape_summary(run, outcome, setup_time: float) -> dict:
     """The ``summary.json`` entries both drape solvers write: status and reason, the final
     state, the largest tow strain and tool penetration (against the tow thickness), the
-    energy shares of the punch work, the holder margin, the draw-in at the end (with the
+    energy shares of the punch work, the holder margin (and the penetration where the
+    blank's edge first entered the opening, null if it never did), the draw-in at the end (with the
     kinematic draw-in of the diagonal tows' corners,
     :func:`~..post.theory.diagonal_tow_drawin`), the largest wrinkling indicator, the
     symmetry errors (:meth:`~.drape.Drape.symmetry_errors`), counts, timings, mesh, units
@@ -170,6 +171,9 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "holder_pressure_psi": case.tools.holder_pressure,
         "holder_clamp_in": run.holder_clamp,
         "holder_margin": run.holder_margin(),
+        "edge_entered_opening_at": next(
+            (r["penetration"] for r in outcome.history if r.get("holder_margin", 1.0) <= 0.0), None
+        ),
         "drawin": _drawin(run, outcome, last),
         "max_wrinkling": max((r["wrinkling"] for r in outcome.history), default=None),
         "symmetry_errors": run.symmetry_errors(),

@@ -130,6 +130,57 @@ def test_a_blank_drawn_into_the_opening_stops_the_run_as_a_limit():
     assert run.holder_margin() <= 0.0
 
 
+def test_with_stop_at_opening_false_the_run_goes_on_past_the_opening():
+    """The same blank as above with ``loading.stop_at_opening = false``: the run goes on
+    to 0.2 in with its edge inside the opening. Until the limit the two runs are the same
+    run (the same steps: the check comes after the step); the history's
+    ``holder_margin`` turns negative at the step where the first run stopped and is the
+    run's own margin at the end."""
+    cut = _case(**{"tools.holder_opening": "7.996"})
+    stopped = Drape(cut, MPI.COMM_WORLD).run()
+    assert stopped.status == "limit", stopped.reason
+    run = Drape(_case(**{"tools.holder_opening": "7.996", "loading.stop_at_opening": "false"}))
+    outcome = run.run()
+    assert outcome.status == "completed", outcome.reason
+    h = outcome.history
+    assert h[-1]["penetration"] == pytest.approx(0.2)
+    first = next(i for i, r in enumerate(h) if r["holder_margin"] <= 0.0)
+    assert h[first]["penetration"] == stopped.history[-1]["penetration"]
+    assert h[-1]["holder_margin"] == run.holder_margin() < 0.0
+
+
+def _wave_indicator(run, a, where):
+    """The wrinkling indicator of ``run``'s blank at zero load with the ridges
+    w = a (−1)^i (i = X / h) on the nodes ``where(X)`` and flat elsewhere."""
+    n = run.nodes.n_owned
+    X = run.nodes.X
+    u = run.system.u
+    u.x.array[:] = 0.0
+    i = np.rint(X[:, 0] / run.spec.hx).astype(int)
+    u.x.array[: 3 * n].reshape(-1, 3)[:, 2] = np.where(where(X), a * (-1.0) ** i, 0.0)
+    u.x.scatter_forward()
+    return run.wrinkling()
+
+
+def test_the_wrinkling_indicator_sees_ridges_on_the_free_blank_only():
+    """Ridges of height ±a at the mesh's spacing h tilt every shell by θ = atan(2a/h)
+    and leave the mean normal at a node inside them vertical, so on the blank inside the
+    opening the indicator is θ, exactly: the ridges touch the plates' rounded edge at the
+    opening's edge (a ≥ the edge radius), so the shells within one shell of it are left
+    out, and the punch, tangent at the pole at zero load, leaves out those round the
+    pole. The same ridges only under the plates (which they penetrate) count for
+    nothing: the blank over the plates and the ring next to it are not the free blank,
+    and the rest is flat. Flat everywhere: 0."""
+    a, h = 0.1, float(REDUCED["mesh.cell"])
+    run = Drape(_case(), MPI.COMM_WORLD)
+    assert run.wrinkling() < 1e-6
+    half = run.case.tools.holder_opening / 2
+    under = lambda X: np.abs(X[:, :2] - run.center).max(axis=1) > half  # noqa: E731
+    theta = np.degrees(np.arctan(2 * a / h))  # 21.8°
+    assert _wave_indicator(run, a, lambda X: ~under(X)) == pytest.approx(theta, rel=1e-9)
+    assert _wave_indicator(run, a, under) < 1e-6
+
+
 def test_a_drape_with_bending_stiffness_agrees_serial_and_parallel():
     """``medium.bending_stiffness`` adds the hinge energy (interior-facet integrals on a
     membrane ghosted across the ranks' facets): the same history on COMM_SELF and
