@@ -644,7 +644,7 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
                 if writer is not None:
                     writer.write(row["penetration"])
                 if out_cfg.plots:
-                    frame = _gather_cells(run, shear.x.array)
+                    frame = _gather_cells(run, shear.x.array, run.wrinkling_field())
                     if frame is not None:
                         frame["penetration"] = row["penetration"]
                         frames.append(frame)

@@ -7,6 +7,7 @@
 ``DIR/fields/``      displacement, fiber angle and shear angle per output step (VTX/XDMF);
 ``DIR/drape.png``    oblique and top renders at the output levels, coloured by shear angle;
 ``DIR/shear_map.png`` shear angle over the undeformed blank at the last output level;
+``DIR/wrinkling_map.png`` the wrinkling field (:meth:`.drape.Drape.wrinkling_field`) there;
 ``DIR/curves.png``   punch force, draw-in and energies against the punch travel.
 
 Units: in, lbf, s, lbf·in, degrees.
@@ -35,24 +36,29 @@ from .runner import UNITS
 __all__ = ["drape_summary", "run_drape"]
 
 
-def _gather_cells(run, values):
-    """Reference and current cyclic corners and one value per cell, on rank 0."""
+def _gather_cells(run, values, wrinkling=None):
+    """Reference and current cyclic corners and one value per cell (and, if given, the
+    wrinkling field per cell), on rank 0."""
     from ..post.measures import cell_node_positions
 
     mesh = run.preform.membrane
     n = mesh.topology.index_map(2).size_local
     X, x = cell_node_positions(mesh, run.system.u)
     orig = mesh.topology.original_cell_index[:n]
-    parts = mesh.comm.gather((orig, X[:n], x[:n], values[:n]), root=0)
+    w = np.full(n, np.nan) if wrinkling is None else wrinkling[:n]
+    parts = mesh.comm.gather((orig, X[:n], x[:n], values[:n], w), root=0)
     if mesh.comm.rank != 0:
         return None
     order = np.argsort(np.concatenate([p[0] for p in parts]))
     cyc = [0, 1, 3, 2]
-    return {
+    frame = {
         "X": np.concatenate([p[1] for p in parts])[order][:, cyc],
         "x": np.concatenate([p[2] for p in parts])[order][:, cyc],
         "values": np.concatenate([p[3] for p in parts])[order],
     }
+    if wrinkling is not None:
+        frame["wrinkling"] = np.concatenate([p[4] for p in parts])[order]
+    return frame
 
 
 def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=None):
@@ -114,7 +120,7 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
             if due and writer is not None:
                 writer.write(row["penetration"])
             if milestone and out_cfg.plots:
-                frame = _gather_cells(run, shear.x.array)
+                frame = _gather_cells(run, shear.x.array, run.wrinkling_field())
                 if frame is not None:
                     frame["penetration"] = row["penetration"]
                     frames.append(frame)
@@ -222,7 +228,12 @@ def _ke_share(history, case) -> float | None:
 
 
 def _plots(run, outcome, frames, run_dir: Path):
-    from ..post.drape_plots import plot_drape_curves, plot_shear_map, render_drape
+    from ..post.drape_plots import (
+        plot_drape_curves,
+        plot_shear_map,
+        plot_wrinkling_map,
+        render_drape,
+    )
 
     hist = {k: np.array([r[k] for r in outcome.history]) for k in outcome.history[0]}
     spec = run.spec
@@ -234,3 +245,5 @@ def _plots(run, outcome, frames, run_dir: Path):
     if frames:
         render_drape(frames, run_dir / "drape.png", title=title)
         plot_shear_map(frames[-1], run_dir / "shear_map.png", title=title)
+        if "wrinkling" in frames[-1]:  # frames restored from older checkpoints have none
+            plot_wrinkling_map(frames[-1], run_dir / "wrinkling_map.png", title=title)

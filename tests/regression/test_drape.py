@@ -90,12 +90,14 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
     exact = ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")
     assert max(summary["symmetry_errors"][k] for k in exact) < 1e-6
     assert summary["max_wrinkling"] == pytest.approx(max(hist["wrinkling"]))
+    assert summary["edge_entered_opening_at"] is None  # the margin stays > 0.99 in to 0.2 in
+    assert min(hist["holder_margin"]) > 0.99
     drawin = summary["drawin"]
     assert drawin["edge_midpoints"] == pytest.approx(hist["drawin_edge"][-1])
     assert drawin["corners_on_tows"] == pytest.approx(hist["drawin_corner_tow"][-1])
     # 0.2 in: the inextensible tow's corner draw-in (theory.diagonal_tow_drawin) is 0.0046 in
     assert drawin["corners_on_tows_kinematic"] == pytest.approx(0.0046377, rel=1e-4)
-    for name in ("case.toml", "curves.png", "drape.png", "shear_map.png"):
+    for name in ("case.toml", "curves.png", "drape.png", "shear_map.png", "wrinkling_map.png"):
         assert (Path(out) / name).is_file(), name
 
 
