@@ -919,6 +919,12 @@ class DrapeSolverConfig(SolverConfig):
         "drape's medium barely leaves stage 1)",
         ge=0,
     )
+    impose_symmetry: bool = _flag(
+        False,
+        "tie the blank to the checkerboard's symmetries (the two diagonal mirrors, hence "
+        "the 180° rotation) by a stiff penalty on every node pair they map onto each other "
+        "(a square blank, implicit only): follows the symmetric branch where it bifurcates",
+    )
 
 
 class DrapeExplicitConfig(_Model):
@@ -1022,6 +1028,18 @@ class DrapeCase(_Model):
                 "tools.friction",
                 f"{_show(self.tools.friction)}: the explicit drape is frictionless (the "
                 "regularised friction acts on a load step's slip): must be 0",
+            )
+        if self.solver.impose_symmetry and self.solver.method == "explicit":
+            raise InputError(
+                "solver.impose_symmetry",
+                "true: the explicit drape cannot tie node pairs (its mass matrix is "
+                "diagonal): must be false with solver.method = explicit",
+            )
+        if self.solver.impose_symmetry and self.mesh.length != self.mesh.width:
+            raise InputError(
+                "solver.impose_symmetry",
+                f"true: the blank {_show(self.mesh.length)} × {_show(self.mesh.width)} in "
+                "has no diagonal mirrors: must be false unless mesh.length = mesh.width",
             )
         big = max(self.mesh.length, self.mesh.width)
         if not big < self.tools.holder_size:

@@ -89,7 +89,13 @@ from ..materials.transition_medium import TransitionMedium
 from ..post.measures import cell_node_positions, corner_jacobians
 from ..solver.explicit import lumped_mass
 from ..solver.newton import NewtonSolver
-from ..solver.nodal import BackwardEulerInertia, NodalSpace, PenaltyContact, PointSpring
+from ..solver.nodal import (
+    BackwardEulerInertia,
+    NodalSpace,
+    PairPenalty,
+    PenaltyContact,
+    PointSpring,
+)
 from ..solver.stepping import StepControl
 from ..solver.system import CoupledSystem, Dirichlet
 from ..tools import HolderPlate, Sphere
@@ -203,6 +209,8 @@ class Drape:
         self.inertia = BackwardEulerInertia(self.nodes, mass)
         self._symmetry()
         sys_.nodal_terms = [self.contact, self.inertia, self.spring]
+        if self.tie is not None:
+            sys_.nodal_terms.append(self.tie)
         self.newton = NewtonSolver(
             sys_, newton_options(case.solver), stall_iterations=case.solver.stall_iterations
         )
@@ -220,6 +228,31 @@ class Drape:
         # u_x = u_y at the diagonal node: k = 1e3 × the tows' EA / h (lbf/in)
         k = 1e3 * self.system.tow.section.EA / h
         self.spring = PointSpring(self.nodes, on_diag, (1.0, -1.0, 0.0), k)
+        self.tie = None
+        if self.case.solver.impose_symmetry:
+            pairs, maps = self.symmetry_pairs()
+            self.tie = PairPenalty(self.nodes, pairs, maps, k)
+
+    def symmetry_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The node pairs (a, b) (global indices) with X_a = g X_b for the diagonal
+        mirrors g (about x = y and x + y = L through the centre of the square blank), and
+        the maps M = g of their displacements: u_a = M u_b on the symmetric branch. Each
+        pair once (a ≥ b; a = b on the mirror). The same on every rank. Collective."""
+        X, _u = self.gathered_nodes()
+        L, W = self.spec.length, self.spec.width
+        key = {tuple(np.round(p[:2], 9)): i for i, p in enumerate(X)}
+        pairs, maps = [], []
+        for mapX, M in (
+            (lambda p: (p[1], p[0]), [[0, 1, 0], [1, 0, 0], [0, 0, 1]]),
+            (lambda p: (W - p[1], L - p[0]), [[0, -1, 0], [-1, 0, 0], [0, 0, 1]]),
+        ):
+            img = np.array([key.get(tuple(np.round(mapX(p), 9)), -1) for p in X])
+            if (img < 0).any():
+                raise RuntimeError("the blank's mesh is not symmetric about its diagonals")
+            b = np.flatnonzero(img >= np.arange(len(X)))
+            pairs.append(np.stack([img[b], b], axis=1))
+            maps.append(np.broadcast_to(np.array(M, float), (len(b), 3, 3)))
+        return np.concatenate(pairs), np.concatenate(maps)
 
     def _make_measures(self):
         from ..post.fiber_angle import fiber_angle_field

@@ -38,6 +38,7 @@ import ufl  # isort: skip
 __all__ = [
     "BackwardEulerInertia",
     "NodalSpace",
+    "PairPenalty",
     "PenaltyContact",
     "PointSpring",
     "add_blocks",
@@ -283,3 +284,78 @@ class PointSpring(_Term):
             f[self.sel] = self.k * (uu[self.sel] @ self.c)[:, None] * self.c
             K[self.sel] = self.k * np.outer(self.c, self.c)
         return f, K
+
+
+class PairPenalty(_Term):
+    """Ties node pairs: ½ k |u_a − M u_b|² for each pair (a, b, M), M a 3 × 3 orthogonal
+    map (a mirror: the constraint u(g X) = g u(X) of a symmetry g). a = b is allowed
+    (a node on the mirror: (I − M) u_a = 0).
+
+    Args:
+        nodes: :class:`NodalSpace`.
+        pairs: (m, 2) global node indices (a, b), the same on every rank.
+        maps: (m, 3, 3) the M of each pair.
+        stiffness: k (lbf/in).
+
+    The partners of a rank's nodes may be owned anywhere: the nodal displacements are
+    gathered on every rank at each evaluation (3 doubles a node), and the off-diagonal
+    blocks are added by global index (the Jacobian's pattern grows once, at the first
+    assembly). Collective.
+    """
+
+    def __init__(self, nodes, pairs: np.ndarray, maps: np.ndarray, stiffness: float):
+        super().__init__(nodes)
+        comm = nodes.V.mesh.comm
+        self.comm = comm
+        self.k = float(stiffness)
+        pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+        self.maps = np.asarray(maps, float).reshape(-1, 3, 3)
+        self._counts = comm.allgather(nodes.n_owned)
+        r0 = int(nodes.V.dofmap.index_map.local_range[0])  # ranks own consecutive nodes
+        n = nodes.n_owned
+        self.a, self.b = pairs[:, 0], pairs[:, 1]
+        self._own_a = np.flatnonzero((self.a >= r0) & (self.a < r0 + n))
+        self._own_b = np.flatnonzero((self.b >= r0) & (self.b < r0 + n))
+        self.r0 = r0
+
+    def _all_u(self, u: np.ndarray) -> np.ndarray:
+        own = np.ascontiguousarray(u[: 3 * self.nodes.n_owned])
+        out = np.empty(3 * int(np.sum(self._counts)))
+        self.comm.Allgatherv(own, (out, [3 * c for c in self._counts]))
+        return out.reshape(-1, 3)
+
+    def violation(self, u: np.ndarray) -> np.ndarray:
+        """u_a − M u_b per pair (m, 3), on every rank (in). Collective."""
+        U = self._all_u(u)
+        return U[self.a] - np.einsum("mij,mj->mi", self.maps, U[self.b])
+
+    def add_residual(self, u, F, load):
+        r = self.k * self.violation(u)
+        f = np.zeros((self.nodes.n_owned, 3))
+        ia, ib = self._own_a, self._own_b
+        np.add.at(f, self.a[ia] - self.r0, r[ia])
+        np.add.at(f, self.b[ib] - self.r0, -np.einsum("mji,mj->mi", self.maps[ib], r[ib]))
+        F[: 3 * self.nodes.n_owned] += f.ravel()
+
+    def add_jacobian(self, u, J, load):
+        k, eye = self.k, np.eye(3)
+        ia, ib = self._own_a, self._own_b
+        rows = np.concatenate([self.a[ia], self.a[ia], self.b[ib], self.b[ib]])
+        cols = np.concatenate([self.a[ia], self.b[ia], self.b[ib], self.a[ib]])
+        M = self.maps
+        blocks = np.concatenate(
+            [
+                np.broadcast_to(k * eye, (len(ia), 3, 3)),
+                -k * M[ia],
+                k * np.einsum("mji,mjk->mik", M[ib], M[ib]),
+                -k * np.transpose(M[ib], (0, 2, 1)),
+            ]
+        )
+        J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
+        if len(rows):
+            J.setValuesBlockedRCV(
+                np.ascontiguousarray(rows, dtype=PETSc.IntType).reshape(-1, 1),
+                np.ascontiguousarray(cols, dtype=PETSc.IntType).reshape(-1, 1),
+                np.ascontiguousarray(blocks, dtype=float),
+                addv=PETSc.InsertMode.ADD_VALUES,
+            )

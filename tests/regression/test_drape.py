@@ -261,9 +261,42 @@ def test_holder_pressure_is_checked():
     _case(**{"tools.holder_pressure": "0.9"})
 
 
-def _clamped(compression_ratio: float):
+def test_imposed_symmetry_leaves_a_symmetric_drape_as_it_is(reduced):
+    """``solver.impose_symmetry`` ties every node pair the diagonal mirrors map onto each
+    other. The reduced drape is symmetric anyway (to 1e-6, above), so tied it is the same
+    run: the same steps and punch forces to 1e-6, and the ties hold to rounding."""
+    free = reduced[1]
+    run = Drape(_case(**{"solver.impose_symmetry": "true"}), MPI.COMM_WORLD)
+    tied = run.run()
+    assert tied.status == "completed", tied.reason
+    assert [r["penetration"] for r in tied.history] == [r["penetration"] for r in free.history]
+    np.testing.assert_allclose(
+        [r["punch_force"] for r in tied.history],
+        [r["punch_force"] for r in free.history],
+        rtol=1e-6,
+    )
+    pairs, _maps = run.symmetry_pairs()
+    n = run.comm.allreduce(run.nodes.n_owned)
+    assert len(pairs) == n + 17  # each mirror: (n + the 17 nodes on it) / 2 pairs, 17²= n
+    viol = np.abs(run.tie.violation(run.system.u.x.array)).max()
+    assert viol < 1e-12 * np.abs(reduced[3]).max()
+    errs = run.symmetry_errors()
+    assert max(errs[k] for k in ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")) < 1e-12
+
+
+def test_impose_symmetry_is_checked():
+    """Implicit only, and on a square blank only: one line naming the field."""
+    from dolfinx_preform.exceptions import InputError
+
+    with pytest.raises(InputError, match=r"solver\.impose_symmetry: true: the explicit"):
+        _case(**{"solver.impose_symmetry": "true", "solver.method": "explicit"})
+    with pytest.raises(InputError, match=r"solver\.impose_symmetry: true: the blank 8.0 × 7.0 in"):
+        _case(**{"solver.impose_symmetry": "true", "mesh.width": "7"})
+
+
+def _clamped(compression_ratio: float, *extra: str):
     """The clamped drape at cell 1/2 in to 2.5 in: the thesis shells' bending stiffness
-    (3.4e-6 lbf·in), friction 0.3, holder pressure 0.02 psi."""
+    (3.4e-6 lbf·in), friction 0.3, holder pressure 0.02 psi (and the ``extra`` sets)."""
     case = load_case(
         "drape",
         overrides=[
@@ -272,6 +305,7 @@ def _clamped(compression_ratio: float):
             "tools.friction=0.3",
             "tools.holder_pressure=0.02",
             f"tows.compression_ratio={compression_ratio!r}",
+            *extra,
         ],
     )
     run = Drape(case, MPI.COMM_WORLD)
@@ -318,3 +352,15 @@ def test_clamped_drape_with_tows_in_compression_keeps_its_symmetries():
     _assert_clamped_drape_is_physical(run, out)
     errs = run.symmetry_errors()
     assert max(errs[k] for k in ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")) < 1e-6
+
+
+@pytest.mark.slow
+def test_clamped_drape_with_slack_tows_follows_the_symmetric_branch_when_tied():
+    """``pytest -m slow``: the clamped run with slack tows that bifurcates (above) with
+    ``solver.impose_symmetry``: the same physics to 2.5 in, and the exact symmetries to
+    rounding (measured: 0 to print precision, 279 steps, 3365 Newton iterations against
+    the free run's 349 and 4034)."""
+    run, out = _clamped(0.0, "solver.impose_symmetry=true")
+    _assert_clamped_drape_is_physical(run, out)
+    errs = run.symmetry_errors()
+    assert max(errs[k] for k in ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")) < 1e-9

@@ -13,6 +13,7 @@ from dolfinx_preform.mesh import load_preform
 from dolfinx_preform.solver.nodal import (
     BackwardEulerInertia,
     NodalSpace,
+    PairPenalty,
     PenaltyContact,
     PointSpring,
 )
@@ -61,6 +62,51 @@ def test_tangent_with_contact_inertia_and_springs_is_consistent(comm):
     d = x.duplicate()
     d.array[:] = np.random.default_rng(comm.rank).standard_normal(d.array.size) * 1e-3
     rem, rates = taylor_rates(system, x, d, steps=(1e-3, 1e-4, 1e-5))
+    assert min(rates) > 1.9, (rem, rates)
+
+
+def _pair_term(comm, system):
+    """Node pairs over the whole blank (partners on other ranks too; a = b included),
+    tied by the mirror about x + y = const."""
+    nodes = NodalSpace(system.Vs)
+    n = comm.allreduce(nodes.n_owned)
+    a = np.arange(0, n, 3)
+    pairs = np.stack([a, n - 1 - a], axis=1)
+    pairs = np.concatenate([pairs, [[n // 2, n // 2]]])
+    M = np.array([[0.0, -1, 0], [-1, 0, 0], [0, 0, 1]])
+    return PairPenalty(nodes, pairs, np.broadcast_to(M, (len(pairs), 3, 3)), 100.0)
+
+
+def test_pair_penalty_is_the_gradient_of_its_energy_and_its_tangent_is_exact(comm):
+    """The tie ½ k Σ |u_a − M u_b|²: its residual is the energy's gradient (central
+    differences of the energy, which is quadratic, so exact to rounding) and the whole
+    system's tangent with it passes the Taylor test (a wrong off-diagonal block would
+    give rate 1)."""
+    system = _system(comm)
+    tie = _pair_term(comm, system)
+    system.nodal_terms = [tie]
+    rng = np.random.default_rng(7 + comm.rank)
+    x = system.create_vector()
+    x.array[:] = 1e-2 * rng.standard_normal(x.array.size)
+    x.ghostUpdate()
+    d = x.duplicate()
+    d.array[:] = 1e-3 * rng.standard_normal(d.array.size)
+    d.ghostUpdate()
+
+    def energy(v):
+        return 0.5 * tie.k * float((tie.violation(v.array_r) ** 2).sum())
+
+    F = np.zeros(x.array.size)
+    tie.add_residual(x.array_r, F, 0.0)
+    n3 = 3 * tie.nodes.n_owned
+    dF = comm.allreduce(float(F[:n3] @ d.array_r[:n3]))
+    e = 1e-3
+    xp, xm = x.copy(), x.copy()
+    xp.axpy(e, d)
+    xm.axpy(-e, d)
+    assert (energy(xp) - energy(xm)) / (2 * e) == pytest.approx(dF, rel=1e-8)
+    assert abs(dF) > 0  # the pairs are violated
+    rem, rates = taylor_rates(system, x, d, steps=(1e-1, 1e-2, 1e-3))
     assert min(rates) > 1.9, (rem, rates)
 
 
