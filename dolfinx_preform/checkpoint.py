@@ -406,13 +406,27 @@ def _first_difference(a: Any, b: Any, path: str = "") -> tuple[str, Any, Any] | 
     return None if a == b else (path or "case", a, b)
 
 
+def _fill_missing(saved: dict, defaults: dict) -> None:
+    """Give ``saved`` the ``defaults`` of the keys it lacks, in place (recursively)."""
+    for k, v in defaults.items():
+        if k not in saved:
+            saved[k] = v
+        elif isinstance(v, dict) and isinstance(saved[k], dict):
+            _fill_missing(saved[k], v)
+
+
 def check_same_case(meta: dict, case_dict: dict) -> None:
     """InputError naming the first field where the case differs from the checkpointed one.
 
-    ``output.checkpoint_every`` may differ (how often to checkpoint from now on).
+    ``output.checkpoint_every`` may differ (how often to checkpoint from now on). A key
+    the checkpointed run did not have yet (written by an older version) counts as its
+    default: a new key's default keeps the old behaviour.
     """
+    from .config import case_to_dict, load_case
+
     saved = json.loads(json.dumps(meta["case"]))
     now = json.loads(json.dumps(case_dict))
+    _fill_missing(saved, json.loads(json.dumps(case_to_dict(load_case(now["case"])))))
     for d in (saved, now):
         d.get("output", {}).pop("checkpoint_every", None)
     diff = _first_difference(now, saved)

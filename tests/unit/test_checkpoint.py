@@ -133,3 +133,19 @@ def test_the_medium_history_goes_through_its_own_snapshot(shared_tmp, comm):
         for name, want in expected(fresh).items():  # owned and ghost points
             np.testing.assert_array_equal(getattr(state, name), want, err_msg=name)
     comm.barrier()
+
+
+def test_a_key_the_checkpointed_run_did_not_have_counts_as_its_default():
+    """A checkpoint written before ``loading.stop_at_opening`` and
+    ``solver.impose_symmetry`` existed restarts with their defaults, not with others."""
+    saved = {"case": case_to_dict(load_case("drape"))}
+    del saved["case"]["loading"]["stop_at_opening"]
+    del saved["case"]["solver"]["impose_symmetry"]
+    check_same_case(saved, case_to_dict(load_case("drape")))
+    for change, field in [
+        ("loading.stop_at_opening=false", "loading.stop_at_opening"),
+        ("solver.impose_symmetry=true", "solver.impose_symmetry"),
+    ]:
+        with pytest.raises(InputError) as info:
+            check_same_case(saved, case_to_dict(load_case("drape", overrides=[change])))
+        assert info.value.field == field
