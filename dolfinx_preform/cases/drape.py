@@ -43,8 +43,10 @@ midpoints are drawn 0.53 in at 1.79 in and pass the plates' inner edge at 2.104 
 dynamic slip: the kinetic energy is 12 % of the punch work there, and a third of it at
 2.108 in, where Newton failed when the run went on.
 :meth:`Drape.holder_margin` measures how far the blank's edge still is from the opening,
-and a step that takes it inside ends the run with status ``limit``. Before this check
-the run went on until Newton failed. With the thesis shells' bending stiffness
+and a step that takes it inside ends the run with status ``limit`` (with
+``loading.stop_at_opening`` = false the run goes on: the edge then hangs free in the
+opening; ``holder_margin`` is in the history). Before this check the run went on until
+Newton failed. With the thesis shells' bending stiffness
 (``medium.bending_stiffness`` = 3.4e-6 lbf·in) the edge passes it at 2.129 in (drawn in
 0.94 in), with friction 0.3 on the zero-gap plates at 2.383 in (0.89 in), and with a
 holder pressure of 0.002 psi as well at 1.898 in (0.91 in, the symmetry broken by 15 %);
@@ -66,8 +68,19 @@ friction it stays at 4e-16 to 1.5 in. Tows that keep their EA in compression
 same clamped run reaches 2.5 in symmetric to 4.2e-7, with bursts to 8e-5 during the
 snaps at 2.28–2.41 in that decay again (166 steps, 3114 Newton iterations, 49 s). At
 cell 1/4 in the same set-up breaks the diagonal mirror from 0.85 in on (6 % at 1.5 in),
-and on the thesis mesh the run wrinkles (indicator 55–81°), breaks the symmetry by 3–8 %
-and lets the edge into the opening at 2.28 in (0.02 psi) and 2.38 in (0.05 psi).
+and on the thesis mesh the run wrinkles, breaks the symmetry by 3–8 % and lets the edge
+into the opening at 2.28 in (0.02 psi) and 2.37 in (0.05 psi). Going on past it
+(``loading.stop_at_opening`` = false) the 0.05 psi run reaches 2.5 in, 17 % off the
+symmetry; tied to the symmetric branch (``solver.impose_symmetry``) it reaches 2.5 in
+exactly symmetric, with 3.2 % more punch work. Both wrinkle in the free flank (radial
+ridges about 0.86 in apart, 0.015–0.065 in high at 2.25 in; indicator 47–58°), and
+fold at the edge midpoints once the edge is in the opening.
+
+**Following the symmetric branch.** ``solver.impose_symmetry`` ties every node pair
+the two diagonal mirrors swap, u(g X) = g u(X), by a penalty of the diagonal spring's
+stiffness (:class:`~..solver.nodal.PairPenalty`), so the run keeps the exact symmetries
+where the free one bifurcates; whether that branch is the one a real blank takes is
+then a separate question (the README compares the two).
 
 Contact is nodal penalty (:mod:`..solver.nodal`); the penalty rule is documented at
 :func:`penalty_stiffness`. Each converged step appends one row to ``history.csv``

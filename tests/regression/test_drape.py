@@ -336,7 +336,8 @@ def test_clamped_drape_at_cell_1_2_reaches_2_5_in():
     the punch work, the diagonal tows' corners drawn in as the kinematics says. Not met,
     and so not asserted: the exact symmetries (measured: the diagonal mirror and the 180°
     rotation off by 6.8 %: a bifurcation that the holder's friction starts, see
-    :mod:`dolfinx_preform.cases.drape`) and "no wrinkles" (indicator 43°)."""
+    :mod:`dolfinx_preform.cases.drape`) and "no wrinkles" (indicator 43° in the
+    definition that still counted the fold over the plates' edge)."""
     _assert_clamped_drape_is_physical(*_clamped(0.0))
 
 
