@@ -59,8 +59,8 @@ def render_drape(frames: Sequence[Mapping], path: Path, title: str = "") -> Path
     return _save(fig, path)
 
 
-def plot_shear_map(frame: Mapping, path: Path, title: str = "") -> Path:
-    """The shear angle of each crossing on the undeformed blank (plan view)."""
+def _plan_map(frame: Mapping, vals: np.ndarray, path: Path, label: str, title: str, **style):
+    """One value per cell over the undeformed blank (plan view); NaN cells drawn grey."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -68,45 +68,37 @@ def plot_shear_map(frame: Mapping, path: Path, title: str = "") -> Path:
     from matplotlib.collections import PolyCollection
 
     X = np.asarray(frame["X"], float)[:, :, :2]
-    vals = np.abs(np.asarray(frame["values"], float))
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
-    pc = PolyCollection(X, array=np.ma.masked_invalid(vals), cmap="viridis", edgecolors="none")
+    ax.add_collection(PolyCollection(X, facecolors=(0.8, 0.8, 0.8, 1.0), edgecolors="none"))
+    pc = PolyCollection(X, array=np.ma.masked_invalid(vals), edgecolors="none", **style)
+    pc.set_clim(0.0, max(float(np.nanmax(vals, initial=0.0)), 1e-12))
     ax.add_collection(pc)
     ax.set_xlim(X[..., 0].min(), X[..., 0].max())
     ax.set_ylim(X[..., 1].min(), X[..., 1].max())
     ax.set_aspect("equal")
     ax.set_xlabel("x (in), undeformed blank")
     ax.set_ylabel("y (in)")
-    fig.colorbar(pc, ax=ax, label="shear angle (deg)")
-    ax.set_title(title or f"shear angle at {frame['penetration']:g} in", fontsize=9)
+    fig.colorbar(pc, ax=ax, label=label)
+    ax.set_title(title, fontsize=9)
     return _save(fig, path)
+
+
+def plot_shear_map(frame: Mapping, path: Path, title: str = "") -> Path:
+    """The shear angle of each crossing on the undeformed blank (plan view; grey: a shell
+    without a crossing)."""
+    vals = np.abs(np.asarray(frame["values"], float))
+    title = title or f"shear angle at {frame['penetration']:g} in"
+    return _plan_map(frame, vals, path, "shear angle (deg)", title, cmap="viridis")
 
 
 def plot_wrinkling_map(frame: Mapping, path: Path, title: str = "") -> Path:
     """The wrinkling field of each shell (deg, :meth:`~..cases.drape.Drape.wrinkling_field`)
     on the undeformed blank (plan view); grey where the shell is not free (on or next to
     a tool contact)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.collections import PolyCollection
-
-    X = np.asarray(frame["X"], float)[:, :, :2]
     vals = np.asarray(frame["wrinkling"], float)
-    fig, ax = plt.subplots(figsize=(6.5, 5.5))
-    ax.add_collection(PolyCollection(X, facecolors=(0.8, 0.8, 0.8, 1.0), edgecolors="none"))
-    pc = PolyCollection(X, array=np.ma.masked_invalid(vals), cmap="magma_r", edgecolors="none")
-    pc.set_clim(0.0, max(float(np.nanmax(vals, initial=0.0)), 1.0))
-    ax.add_collection(pc)
-    ax.set_xlim(X[..., 0].min(), X[..., 0].max())
-    ax.set_ylim(X[..., 1].min(), X[..., 1].max())
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (in), undeformed blank")
-    ax.set_ylabel("y (in)")
-    fig.colorbar(pc, ax=ax, label="wrinkling field (deg); grey: on or next to a tool")
-    ax.set_title(title or f"wrinkling at {frame['penetration']:g} in", fontsize=9)
-    return _save(fig, path)
+    label = "wrinkling field (deg); grey: on or next to a tool"
+    title = title or f"wrinkling at {frame['penetration']:g} in"
+    return _plan_map(frame, vals, path, label, title, cmap="magma_r")
 
 
 def plot_drape_curves(history: Mapping, path: Path, title: str = "") -> Path:
