@@ -33,7 +33,7 @@ with contextlib.suppress(ImportError):  # the PyPI wheel's MPI preload; absent o
 import numpy as np
 from mpi4py import MPI
 
-from dolfinx_preform.cases.drape import Drape
+from dolfinx_preform.cases.drape import Drape, edge_entered_opening_at
 from dolfinx_preform.config import load_case
 from dolfinx_preform.post.theory import pin_jointed_net_on_sphere
 
@@ -124,9 +124,7 @@ def main():
         "wrinkling_indicator": "free blank",
         "bending_energy_share_final": run.bending_energy() / work if work else None,
         "holder_margin_in": run.holder_margin(),
-        "edge_entered_opening_at_in": next(
-            (r["penetration"] for r in h if r["holder_margin"] <= 0.0), None
-        ),
+        "edge_entered_opening_at_in": edge_entered_opening_at(h),
         "drawin_corner_tow_in": last.get("drawin_corner_tow"),
         "drawin_corner_tow_kinematic_in": run.kinematic_corner_drawin(outcome.final_elongation)
         if outcome.final_elongation > 0

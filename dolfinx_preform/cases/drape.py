@@ -73,7 +73,7 @@ into the opening at 2.28 in (0.02 psi) and 2.37 in (0.05 psi). Going on past it
 (``loading.stop_at_opening`` = false) the 0.05 psi run reaches 2.5 in, 17 % off the
 symmetry; tied to the symmetric branch (``solver.impose_symmetry``) it reaches 2.5 in
 exactly symmetric, with 3.2 % more punch work. Both wrinkle in the free flank (radial
-ridges about 0.86 in apart, 0.015–0.065 in high at 2.25 in; indicator 47–58°), and
+ridges about 0.86 in apart, 0.05–0.06 in high at 2.25 in; indicator 47–58°), and
 fold at the edge midpoints once the edge is in the opening.
 
 **Following the symmetric branch.** ``solver.impose_symmetry`` ties every node pair
@@ -123,7 +123,14 @@ from .bias_extension import (
 
 import dolfinx.fem as fem  # isort: skip
 
-__all__ = ["HISTORY_COLUMNS", "Drape", "penalty_stiffness"]
+__all__ = [
+    "EXACT_SYMMETRIES",
+    "HISTORY_COLUMNS",
+    "SYMMETRIES",
+    "Drape",
+    "edge_entered_opening_at",
+    "penalty_stiffness",
+]
 
 log = logging.getLogger(__name__)
 
@@ -150,6 +157,27 @@ HISTORY_COLUMNS = [
 ]
 #: the columns :meth:`Drape.measures` gives, in order (also the explicit drape's)
 MEASURED = HISTORY_COLUMNS[6:14]
+
+#: The blank's symmetries about the punch axis: the plan image of a point p of the
+#: L × W blank, and the map of a displacement. The first three map the checkerboard onto
+#: itself (:data:`EXACT_SYMMETRIES`); the x and y mirrors swap the tow families.
+SYMMETRIES = {
+    "diagonal_mirror": (lambda p, L, W: (p[1], p[0]), ((0, 1, 0), (1, 0, 0), (0, 0, 1))),
+    "antidiagonal_mirror": (
+        lambda p, L, W: (W - p[1], L - p[0]),
+        ((0, -1, 0), (-1, 0, 0), (0, 0, 1)),
+    ),
+    "rotation_180": (lambda p, L, W: (L - p[0], W - p[1]), ((-1, 0, 0), (0, -1, 0), (0, 0, 1))),
+    "x_mirror": (lambda p, L, W: (L - p[0], p[1]), ((-1, 0, 0), (0, 1, 0), (0, 0, 1))),
+    "y_mirror": (lambda p, L, W: (p[0], W - p[1]), ((1, 0, 0), (0, -1, 0), (0, 0, 1))),
+}
+EXACT_SYMMETRIES = ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")
+
+
+def edge_entered_opening_at(history) -> float | None:
+    """The penetration (in) of the first history row whose ``holder_margin`` is ≤ 0
+    (None if none; rows written before the column existed count as outside)."""
+    return next((r["penetration"] for r in history if r.get("holder_margin", 1.0) <= 0.0), None)
 
 
 def penalty_stiffness(case) -> float:
@@ -252,19 +280,13 @@ class Drape:
         the maps M = g of their displacements: u_a = M u_b on the symmetric branch. Each
         pair once (a ≥ b; a = b on the mirror). The same on every rank. Collective."""
         X, _u = self.gathered_nodes()
-        L, W = self.spec.length, self.spec.width
-        key = {tuple(np.round(p[:2], 9)): i for i, p in enumerate(X)}
         pairs, maps = [], []
-        for mapX, M in (
-            (lambda p: (p[1], p[0]), [[0, 1, 0], [1, 0, 0], [0, 0, 1]]),
-            (lambda p: (W - p[1], L - p[0]), [[0, -1, 0], [-1, 0, 0], [0, 0, 1]]),
-        ):
-            img = np.array([key.get(tuple(np.round(mapX(p), 9)), -1) for p in X])
+        for name, img in self._mirror_images(X, EXACT_SYMMETRIES[:2]).items():
             if (img < 0).any():
                 raise RuntimeError("the blank's mesh is not symmetric about its diagonals")
             b = np.flatnonzero(img >= np.arange(len(X)))
             pairs.append(np.stack([img[b], b], axis=1))
-            maps.append(np.broadcast_to(np.array(M, float), (len(b), 3, 3)))
+            maps.append(np.broadcast_to(np.array(SYMMETRIES[name][1], float), (len(b), 3, 3)))
         return np.concatenate(pairs), np.concatenate(maps)
 
     def _make_measures(self):
@@ -438,36 +460,31 @@ class Drape:
         u = np.concatenate(self.comm.allgather(self._nodal_u()))
         return X, u
 
-    def symmetry_errors(self) -> dict[str, float]:
-        """max |u(g X) − g u(X)| / max |u| for the blank's symmetries g about the punch
-        axis: the two diagonal mirrors and the 180° rotation map the checkerboard onto
-        itself (exact); the x and y mirrors swap the tow families onto the other node
-        colour (approximate)."""
-        X, u = self.gathered_nodes()
+    def _mirror_images(self, X: np.ndarray, names) -> dict[str, np.ndarray]:
+        """For each symmetry in ``names`` (:data:`SYMMETRIES`), the index in ``X`` of the
+        node at g X, per node (−1 where there is none)."""
         L, W = self.spec.length, self.spec.width
         key = {tuple(np.round(p[:2], 9)): i for i, p in enumerate(X)}
-
-        def err(mapX, mapU):
-            img = np.array([key.get(tuple(np.round(mapX(p), 9)), -1) for p in X])
-            ok = img >= 0
-            return float(np.abs(u[img[ok]] - mapU(u[ok])).max() / max(np.abs(u).max(), 1e-300))
-
-        def flip(sx, sy, swap):
-            def f(v):
-                w = v[:, [1, 0, 2]] if swap else v.copy()
-                w[:, 0] *= sx
-                w[:, 1] *= sy
-                return w
-
-            return f
-
         return {
-            "diagonal_mirror": err(lambda p: (p[1], p[0]), flip(1, 1, True)),
-            "antidiagonal_mirror": err(lambda p: (W - p[1], L - p[0]), flip(-1, -1, True)),
-            "rotation_180": err(lambda p: (L - p[0], W - p[1]), flip(-1, -1, False)),
-            "x_mirror": err(lambda p: (L - p[0], p[1]), flip(-1, 1, False)),
-            "y_mirror": err(lambda p: (p[0], W - p[1]), flip(1, -1, False)),
+            name: np.array(
+                [key.get(tuple(np.round(SYMMETRIES[name][0](p, L, W), 9)), -1) for p in X]
+            )
+            for name in names
         }
+
+    def symmetry_errors(self) -> dict[str, float]:
+        """max |u(g X) − g u(X)| / max |u| for the blank's symmetries g about the punch
+        axis (:data:`SYMMETRIES`): the two diagonal mirrors and the 180° rotation map the
+        checkerboard onto itself (exact); the x and y mirrors swap the tow families onto
+        the other node colour (approximate)."""
+        X, u = self.gathered_nodes()
+        scale = max(np.abs(u).max(), 1e-300)
+        out = {}
+        for name, img in self._mirror_images(X, SYMMETRIES).items():
+            ok = img >= 0
+            M = np.array(SYMMETRIES[name][1], float)
+            out[name] = float(np.abs(u[img[ok]] - u[ok] @ M.T).max() / scale)
+        return out
 
     def axis_shear(self) -> tuple[np.ndarray, np.ndarray]:
         """Shear angle (deg) of the crossings on the punch along the blank's x axis

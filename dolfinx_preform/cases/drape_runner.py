@@ -156,6 +156,8 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
     symmetry errors (:meth:`~.drape.Drape.symmetry_errors`), counts, timings, mesh, units
     and the case. ``run`` is the :class:`~.drape.Drape` (the explicit run's own one). Collective.
     """
+    from .drape import edge_entered_opening_at
+
     case, comm = run.case, run.comm
     last = outcome.history[-1] if outcome.history else {}
     work = last.get("punch_work", 0.0)
@@ -177,9 +179,7 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "holder_pressure_psi": case.tools.holder_pressure,
         "holder_clamp_in": run.holder_clamp,
         "holder_margin": run.holder_margin(),
-        "edge_entered_opening_at": next(
-            (r["penetration"] for r in outcome.history if r.get("holder_margin", 1.0) <= 0.0), None
-        ),
+        "edge_entered_opening_at": edge_entered_opening_at(outcome.history),
         "drawin": _drawin(run, outcome, last),
         "max_wrinkling": max((r["wrinkling"] for r in outcome.history), default=None),
         "symmetry_errors": run.symmetry_errors(),

@@ -317,6 +317,7 @@ class PairPenalty(_Term):
         self._own_a = np.flatnonzero((self.a >= r0) & (self.a < r0 + n))
         self._own_b = np.flatnonzero((self.b >= r0) & (self.b < r0 + n))
         self.r0 = r0
+        self._tangent()
 
     def _all_u(self, u: np.ndarray) -> np.ndarray:
         own = np.ascontiguousarray(u[: 3 * self.nodes.n_owned])
@@ -338,24 +339,27 @@ class PairPenalty(_Term):
         F[: 3 * self.nodes.n_owned] += f.ravel()
 
     def add_jacobian(self, u, J, load):
-        k, eye = self.k, np.eye(3)
+        J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
+        if len(self._rows):
+            J.setValuesBlockedRCV(
+                self._rows, self._cols, self._blocks, addv=PETSc.InsertMode.ADD_VALUES
+            )
+
+    def _tangent(self):
+        """The constant tangent's blocks by global node (row, column): k I and −k M on
+        a's row, k MᵀM and −k Mᵀ on b's, for the pairs whose a or b this rank owns."""
+        k, M = self.k, self.maps
         ia, ib = self._own_a, self._own_b
         rows = np.concatenate([self.a[ia], self.a[ia], self.b[ib], self.b[ib]])
         cols = np.concatenate([self.a[ia], self.b[ia], self.b[ib], self.a[ib]])
-        M = self.maps
         blocks = np.concatenate(
             [
-                np.broadcast_to(k * eye, (len(ia), 3, 3)),
+                np.broadcast_to(k * np.eye(3), (len(ia), 3, 3)),
                 -k * M[ia],
                 k * np.einsum("mji,mjk->mik", M[ib], M[ib]),
                 -k * np.transpose(M[ib], (0, 2, 1)),
             ]
         )
-        J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
-        if len(rows):
-            J.setValuesBlockedRCV(
-                np.ascontiguousarray(rows, dtype=PETSc.IntType).reshape(-1, 1),
-                np.ascontiguousarray(cols, dtype=PETSc.IntType).reshape(-1, 1),
-                np.ascontiguousarray(blocks, dtype=float),
-                addv=PETSc.InsertMode.ADD_VALUES,
-            )
+        self._rows = np.ascontiguousarray(rows, dtype=PETSc.IntType).reshape(-1, 1)
+        self._cols = np.ascontiguousarray(cols, dtype=PETSc.IntType).reshape(-1, 1)
+        self._blocks = np.ascontiguousarray(blocks, dtype=float)
