@@ -87,7 +87,11 @@ def _compare(full, restarted, *, exact, rtol=1e-10):
         if exact:
             np.testing.assert_array_equal(b, a, err_msg=col)
         else:
-            np.testing.assert_allclose(b, a, rtol=rtol, atol=1e-300, err_msg=col)
+            # the tow strain (l² − L²) / 2L² of ~1e-7 is a difference of O(1) numbers: its
+            # rounding floor is absolute, a few ulp of 1 (measured at np=2 on DOLFINx 0.9:
+            # 2.2e-16 apart, 3.6e-10 relative), so it gets an absolute floor of 1e-14
+            atol = 1e-14 if col == "max_tow_strain" else 1e-300
+            np.testing.assert_allclose(b, a, rtol=rtol, atol=atol, err_msg=col)
 
 
 @pytest.fixture(scope="module", params=sorted(VARIANTS))
