@@ -101,7 +101,7 @@ def run(args) -> dict:
     while load < args.to - 1e-12:
         target = min(load + dl, args.to)
         inertia.start_step((target - load) / args.speed)
-        contact.start_step(x.array_r)
+        contact.start_step(x.array_r, (target - load) / args.speed)
         x_start = x.copy()
         if step == 0:
             s = np.maximum(np.abs(X[:, 0] - c[0]), np.abs(X[:, 1] - c[1]))

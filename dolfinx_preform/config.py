@@ -796,7 +796,8 @@ class ToolsConfig(_Model):
     Contact is nodal penalty: pressure k · penetration (``penalty`` psi/in; 0 picks
     10 · E_max · t / h², see ``dolfinx_preform.cases.drape.penalty_stiffness``). The plates'
     inner edge is rounded with ``holder_edge_radius``. ``friction`` is a Coulomb
-    coefficient on every tool, regularised over ``slip_regularisation`` (in)."""
+    coefficient on every tool, regularised on the slip rate below
+    ``slip_rate_regularisation`` (in/s; the punch moves at ``loading.punch_speed``)."""
 
     _section: ClassVar[str] = "tools"
 
@@ -806,8 +807,10 @@ class ToolsConfig(_Model):
     holder_edge_radius: float = _real(0.1, "radius of the plates' inner edge, in", gt=0)
     penalty: float = _real(0.0, "contact penalty, psi/in (0: the documented rule)", ge=0)
     friction: float = _real(0.0, "Coulomb friction coefficient on the tools", ge=0, le=2)
-    slip_regularisation: float = _real(
-        1e-3, "slip below which friction is elastic (regularised Coulomb), in", gt=0
+    slip_rate_regularisation: float = _real(
+        0.02,
+        "slip rate below which friction is viscous (regularised Coulomb), in/s",
+        gt=0,
     )
     holder_pressure: float = _real(
         0.0,
@@ -924,6 +927,12 @@ class DrapeSolverConfig(SolverConfig):
         "tie the blank to the checkerboard's symmetries (the two diagonal mirrors, hence "
         "the 180° rotation) by a stiff penalty on every node pair they map onto each other "
         "(a square blank, implicit only): follows the symmetric branch where it bifurcates",
+    )
+    predictor: Literal["velocity", "none"] = Field(
+        "velocity",
+        description="initial guess of a load step after the first: 'velocity' moves every "
+        "node on with its backward-Euler velocity over the step's time (u_n + Δt v_n), "
+        "'none' starts from the last converged state",
     )
 
 

@@ -24,7 +24,11 @@ How the implicit drape gets through (what the trials of issue 4 lacked):
   quasi-static check (both below 5 % of the work) is on record.
 * **A first-step predictor**: the blank inside the opening lifted as a pyramid
   w = d (1 − s/a) (s the plan distance to the centre's square, a the half opening);
-  afterwards the last state.
+  afterwards (``solver.predictor = "velocity"``, the default) every node moved on with
+  its backward-Euler velocity, u_n + Δt v_n. A retry after a rejected attempt starts from
+  u_n, and a predicted attempt that failed rests the predictor for
+  :data:`PREDICTOR_REST` accepted steps (after the edge's slip the velocity is no guide).
+  ``"none"`` starts every step from u_n.
 * **Exact symmetry constraints.** The rigid in-plane motions are free with a
   frictionless holder. The centre node cannot move in plane (180° rotation symmetry) and
   a node on the diagonal through it moves along the diagonal (mirror symmetry): a
@@ -75,6 +79,21 @@ symmetry; tied to the symmetric branch (``solver.impose_symmetry``) it reaches 2
 exactly symmetric, with 3.2 % more punch work. Both wrinkle in the free flank (radial
 ridges about 0.86 in apart, 0.05–0.06 in high at 2.25 in; indicator 47–58°), and
 fold at the edge midpoints once the edge is in the opening.
+
+**Friction and the load step.** The tools' Coulomb friction is regularised on the slip
+rate (``tools.slip_rate_regularisation`` v_ε, in/s, :class:`~..solver.nodal.PenaltyContact`),
+so the answer converges as the load steps shrink: measured on the clamped run at cell
+1/2 in (0.05 psi, friction 0.3, tows in compression, tied), the punch force at 1.0 in is
+0.14551–0.14564 lbf for ``loading.max_step`` from 0.1 to 0.0025 in, and spreads by 4.2 %
+at 0.25 in, 1.4 % at 0.5 in (``benchmarks/friction_steps.py``). Until session 8 it was
+regularised on the step's slip with a fixed length (1e-3 in), and a sliding node's
+friction fell as its slip per step fell below that: the same runs gave 0.145 down to
+0.071 lbf at 1.0 in. Every friction figure of this docstring and the README measured
+before then (the paragraphs above) comes from that law, at the steps those runs took.
+The default v_ε = 0.02 in/s (2 % of the punch speed) is the smallest of 0.001, 0.01,
+0.02, 0.03, 0.05 in/s with which that run gets past the edge's slip at 2.1 in; slower
+slips are viscous, which lowers the force at 1.0 in by 0.8 % against v_ε = 0.001 in/s
+(0.0083 against 0.0112 lbf at 0.25 in, where the blank barely slides yet).
 
 **Following the symmetric branch.** ``solver.impose_symmetry`` ties every node pair
 the two diagonal mirrors swap, u(g X) = g u(X), by a penalty of the diagonal spring's
@@ -157,6 +176,10 @@ HISTORY_COLUMNS = [
 ]
 #: the columns :meth:`Drape.measures` gives, in order (also the explicit drape's)
 MEASURED = HISTORY_COLUMNS[6:14]
+
+#: Accepted steps without the velocity predictor after a predicted attempt failed
+#: (``solver.predictor``).
+PREDICTOR_REST = 5
 
 #: The blank's symmetries about the punch axis: the plan image of a point p of the
 #: L × W blank, and the map of a displacement. The first three map the checkerboard onto
@@ -244,7 +267,7 @@ class Drape:
             [self.punch, *self.plates],
             self.penalty,
             friction=tl.friction,
-            slip_regularisation=tl.slip_regularisation,
+            slip_rate_regularisation=tl.slip_rate_regularisation,
         )
         mass = case.loading.mass_scale * lumped_mass(sys_).function.x.array
         self.inertia = BackwardEulerInertia(self.nodes, mass)
@@ -520,8 +543,12 @@ class Drape:
     def _load(self) -> float:
         return self.system._load
 
-    def _predict(self, x, target: float, first: bool):
+    def _predict(self, x, target: float, first: bool, extrapolate: bool = True):
         if not first:
+            if extrapolate and self.case.solver.predictor == "velocity":  # u_n + Δt v_n
+                dt, v = self.inertia.dt, self.inertia.v_n
+                with x.localForm() as xl:
+                    xl.array[: v.size] += dt * v.ravel()
             return
         X, c = self.nodes.X, self.center
         a = self.case.tools.holder_opening / 2
@@ -560,7 +587,7 @@ class Drape:
         target = ctl.next_target()
         snap = self.inertia.snapshot()
         self.inertia.start_step((target - ctl.load) / ld.punch_speed)
-        self.contact.start_step(x.array_r)
+        self.contact.start_step(x.array_r, (target - ctl.load) / ld.punch_speed)
         self._predict(x, target, first=True)
         sys_.apply_bc_values(x, target)
         sys_.tow.start_step()
@@ -608,6 +635,8 @@ class Drape:
             work, diss, force_n = resume.punch_work, resume.dissipated_energy, resume.punch_force
             t0 -= resume.wall_time
         inertia_n = self.inertia.snapshot()
+        # accepted steps left before the velocity predictor is used again
+        rest = resume.predictor_rest if resume is not None else 0
         while not ctl.done:
             target = ctl.next_target()
             attempts += 1
@@ -615,8 +644,12 @@ class Drape:
             u_n.copy(x)
             self.inertia.restore(inertia_n)
             self.inertia.start_step((target - ctl.load) / ld.punch_speed)
-            self.contact.start_step(u_n.array_r)
-            self._predict(x, target, first=step == 0)
+            self.contact.start_step(u_n.array_r, (target - ctl.load) / ld.punch_speed)
+            # after a rejected attempt the retry starts from the last state (the step's
+            # motion may be what failed); a predicted attempt that failed keeps the
+            # predictor off for the next PREDICTOR_REST accepted steps
+            predicted = attempts == 1 and rest == 0
+            self._predict(x, target, first=step == 0, extrapolate=predicted)
             sys_.apply_bc_values(x, target)
             res, ok, why = solve_step(self.newton, sys_, x, case.solver.stage_passes, self.comm)
             total_its += res.iterations
@@ -629,6 +662,8 @@ class Drape:
                 if min_cj <= 0.0:
                     ok, why = False, f"a quad turned non-convex (corner area ratio {min_cj:.3g})"
             if not ok:
+                if predicted and case.solver.predictor != "none":
+                    rest = PREDICTOR_REST
                 count_rejection(rejections, why)
                 log.info("step to %.5f in rejected: %s", target, why)
                 if not ctl.reject():
@@ -643,6 +678,7 @@ class Drape:
             x.copy(u_n)
             dd = target - ctl.load
             ctl.accept(target, res.iterations)
+            rest = max(rest - 1, 0)
             step += 1
             m = self.measures(min_jacobian=min_cj)
             work += 0.5 * (force_n + m["punch_force"]) * dd
@@ -682,6 +718,7 @@ class Drape:
                     punch_work=work,
                     dissipated_energy=diss,
                     punch_force=force_n,
+                    predictor_rest=rest,
                     history=history,
                 )
                 checkpoint(self, state, u_n)

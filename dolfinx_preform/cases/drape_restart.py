@@ -59,6 +59,7 @@ class DrapeLoopState:
     punch_work: float  # lbf·in
     dissipated_energy: float  # lbf·in
     punch_force: float  # lbf, at the last converged step
+    predictor_rest: int = 0  # accepted steps left without the velocity predictor
     history: list[dict] = field(default_factory=list)
     frames: list[dict] = field(default_factory=list)
     vector: object = None  # set by restore_drape(): the converged vector
@@ -99,6 +100,7 @@ class DrapeCheckpointer:
             "punch_work": state.punch_work,
             "dissipated_energy": state.dissipated_energy,
             "punch_force": state.punch_force,
+            "predictor_rest": state.predictor_rest,
             "history": state.history,
             "case": self.case_dict,
         }
@@ -147,6 +149,7 @@ def restore_drape(run, checkpoint: Path, meta: dict) -> DrapeLoopState:
         punch_work=float(meta["punch_work"]),
         dissipated_energy=float(meta["dissipated_energy"]),
         punch_force=float(meta["punch_force"]),
+        predictor_rest=int(meta.get("predictor_rest", 0)),  # older checkpoints: none
         history=[dict(r) for r in meta["history"]],
         frames=read_pickle(checkpoint, "frames", run.comm, default=[]) or [],
         vector=u_n,

@@ -14,8 +14,13 @@ position x_i = X_i + u_i and tool gap g(x_i) stores
 
 with n = ∇g the tool's outward normal and k the penalty (psi/in: pressure per unit
 penetration), so the contact pressure is p = k ⟨−g⟩. Frictionless by default; with a
-Coulomb coefficient μ the tangential force is regularised (:class:`PenaltyContact`,
-``friction``). Units: in, lbf, psi.
+Coulomb coefficient μ the tangential force is regularised on the slip *rate*
+(:class:`PenaltyContact`, ``friction``): a node sliding faster than the regularisation
+speed v_ε feels μ p a_i, and a slower one a share of it, whatever the load step. (A
+regularisation on the step's slip, w/√(|w|² + ε²) with a fixed length ε, makes the
+friction vanish as the steps shrink: measured on the clamped drape at cell 1/2 in, the
+punch force at 1.0 in fell from 0.145 to 0.071 lbf as loading.max_step went from 0.1 to
+0.0025 in.) Units: in, lbf, psi, s.
 
 **Inertia** (:class:`BackwardEulerInertia`): lumped mass m_i, backward Euler,
 f_i = m_i (u_i − u_i,n − Δt v_i,n) / Δt², K_i = m_i / Δt² I.
@@ -112,21 +117,29 @@ class PenaltyContact(_Term):
         tools: :class:`~..tools.Tool` objects.
         penalty: k (psi/in), one for all tools.
         friction: Coulomb coefficient μ ≥ 0 (0: frictionless).
-        slip_regularisation: ε (in): the tangential force is μ p a_i w/√(|w|² + ε²),
-            w the tangential slip increment of the step; stick is elastic within ε.
+        slip_rate_regularisation: v_ε (in/s): the tangential force is
+            μ p a_i ṡ/√(|ṡ|² + v_ε²), ṡ = w/Δt the tangential slip rate over the step
+            (w the slip, Δt the step's time, :meth:`start_step`); sliding slower than v_ε
+            is viscous.
     """
 
-    def __init__(self, nodes, tools, penalty: float, friction=0.0, slip_regularisation=1e-3):
+    def __init__(self, nodes, tools, penalty: float, friction=0.0, slip_rate_regularisation=0.02):
         super().__init__(nodes)
         self.tools = list(tools)
         self.k = float(penalty)
         self.mu = float(friction)
-        self.eps = float(slip_regularisation)
+        self.v_eps = float(slip_rate_regularisation)
+        self.eps = self.v_eps  # slip (in) over which the step's friction saturates: v_ε Δt
         self.x_n = nodes.X.copy()  # positions at the start of the step (friction)
         self._cache = None
 
-    def start_step(self, u: np.ndarray):
+    def start_step(self, u: np.ndarray, dt: float):
+        """Begin a step of time ``dt`` (s) from the state u (the slip is measured from it)."""
+        if not dt > 0.0:
+            raise ValueError(f"dt = {dt!r}: a step's time must be > 0 s")
         self.x_n = self.nodes.positions(u).copy()
+        self.eps = self.v_eps * float(dt)
+        self._cache = None
 
     def _tool_terms(self, x, load):
         for tool in self.tools:
@@ -161,8 +174,8 @@ class PenaltyContact(_Term):
 
     def _friction(self, dx, n, H, ka, pen):
         """Regularised Coulomb: the tool drags the node with −μ N t(w), N = k a ⟨−g⟩,
-        t(w) = w / √(|w|² + ε²), w = (I − nnᵀ)Δx the slip of the step; its residual
-        share is +μ N t.
+        t(w) = w / √(|w|² + ε²), w = (I − nnᵀ)Δx the slip of the step and ε = v_ε Δt
+        (so t = ṡ/√(|ṡ|² + v_ε²) with ṡ = w/Δt); its residual share is +μ N t.
 
         The tangent is exact: with n = ∇g(x) rotating as the node moves (dn = ∇²g dx),
         dw/du = (I − nnᵀ) − (n · Δx) ∇²g − n (∇²g Δx)ᵀ.

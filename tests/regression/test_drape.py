@@ -294,6 +294,58 @@ def test_impose_symmetry_is_checked():
         _case(**{"solver.impose_symmetry": "true", "mesh.width": "7"})
 
 
+def _clamped_to_half_inch(*steps: str):
+    """The clamped drape at cell 1/2 in (0.05 psi, friction 0.3, tows in compression,
+    the thesis shells' D) to 0.5 in, with the ``steps`` sets: its outcome."""
+    case = load_case(
+        "drape",
+        overrides=[
+            "mesh.cell=0.5",
+            "medium.bending_stiffness=3.4e-6",
+            "tools.friction=0.3",
+            "tools.holder_pressure=0.05",
+            "tows.compression_ratio=1",
+            "solver.stall_iterations=4",
+            "loading.max_penetration=0.5",
+            "output.fields=false",
+            "output.plots=false",
+            "output.checkpoint_every=0",
+            *steps,
+        ],
+    )
+    out = Drape(case, MPI.COMM_WORLD).run()
+    assert out.status == "completed", out.reason
+    return out
+
+
+def test_the_clamped_drape_does_not_depend_on_the_load_step():
+    """The holder's friction is regularised on the slip rate, so the answer converges as
+    the steps shrink. Measured at 0.5 in: 0.04111 lbf with the default steps (max 0.1 in,
+    8 steps) and 0.04178 lbf with steps of 0.01 in (1.6 %; 0.04186 with 0.0025 in, the
+    symmetry imposed: ``benchmarks/friction_steps.py``); frictionless, 0.00116 lbf. The
+    friction regularised on the step's slip with a fixed length (1e-3 in) gave 0.0421
+    and 0.0184 lbf (max_step 0.1 and 0.005 in, symmetry imposed, on the way to 1.5 in):
+    it vanished as the steps shrank."""
+    coarse = _clamped_to_half_inch().history[-1]["punch_force"]
+    fine = _clamped_to_half_inch("loading.max_step=0.01", "loading.initial_step=0.01")
+    fine = fine.history[-1]["punch_force"]
+    assert coarse > 0.03  # the holder's friction holds (frictionless: 0.00116 lbf)
+    assert coarse == pytest.approx(fine, rel=0.03)
+
+
+def test_the_velocity_predictor_keeps_the_answer_with_fewer_iterations():
+    """``solver.predictor = "velocity"`` (the default) starts each step from
+    u_n + Δt v_n; ``"none"`` from u_n. The clamped drape to 0.5 in: the same force to
+    the steps' own accuracy, in fewer Newton iterations (measured: 45 iterations in 8
+    steps against 102 in 11 steps and 3 rejected attempts; 0.04111 against 0.04126 lbf,
+    and 0.04178 lbf for both with steps of 0.01 in)."""
+    vel = _clamped_to_half_inch()
+    none = _clamped_to_half_inch("solver.predictor=none")
+    assert vel.newton_iterations < none.newton_iterations
+    f_vel, f_none = (o.history[-1]["punch_force"] for o in (vel, none))
+    assert f_vel == pytest.approx(f_none, rel=0.02)
+
+
 def _clamped(compression_ratio: float, *extra: str):
     """The clamped drape at cell 1/2 in to 2.5 in: the thesis shells' bending stiffness
     (3.4e-6 lbf·in), friction 0.3, holder pressure 0.02 psi (and the ``extra`` sets)."""

@@ -147,14 +147,17 @@ def _block(n=3, h=0.1):
 
 @pytest.mark.parametrize("mu", [0.0, 0.2, 0.5])
 def test_sliding_block_friction_force_is_coulomb(mu):
-    """A block pressed 1e-3 in into a plane and dragged 0.05 in along x (≫ ε = 1e-4 in):
-    the tangential force is μ times the normal force, opposing the slip."""
+    """A block pressed 1e-3 in into a plane and dragged 0.05 in along x in 0.01 s
+    (5 in/s ≫ v_ε = 1e-2 in/s): the tangential force is μ times the normal force,
+    opposing the slip."""
     block = _block()
-    k, pen, eps = 1e3, 1e-3, 1e-4
-    contact = PenaltyContact(block, [Plane((0, 0, 0))], k, friction=mu, slip_regularisation=eps)
+    k, pen, v_eps = 1e3, 1e-3, 1e-2
+    contact = PenaltyContact(
+        block, [Plane((0, 0, 0))], k, friction=mu, slip_rate_regularisation=v_eps
+    )
     u0 = np.zeros(3 * len(block.X))
     u0[2::3] = -pen
-    contact.start_step(u0)
+    contact.start_step(u0, 0.01)
     u = u0.copy()
     u[0::3] += 0.05
     f, _K = contact.forces(u, 0.0)
@@ -163,9 +166,38 @@ def test_sliding_block_friction_force_is_coulomb(mu):
     # friction drags it back (−x), so +μ N
     assert f[:, 2].sum() == pytest.approx(-normal, rel=1e-12)
     drag = f[:, 0].sum()
-    # slip 0.05 in against ε = 1e-4 in: t = w/√(w² + ε²) = 1 − 2e-6
+    # slip rate 5 in/s against v_ε = 1e-2 in/s: t = ṡ/√(ṡ² + v_ε²) = 1 − 2e-6
     assert drag == pytest.approx(mu * normal, rel=1e-5)
     assert abs(f[:, 1]).max() < 1e-14
+
+
+@pytest.mark.parametrize("speed", [0.3, 3e-3])
+def test_sliding_block_friction_does_not_depend_on_the_step(speed):
+    """The same slide at a constant speed, cut into steps of 1e-3 … 1 s: the friction
+    force is the rate law's μ N ṡ/√(ṡ² + v_ε²) for every step, to rounding; fast (0.3
+    in/s, saturated) and slow (3e-3 in/s, against v_ε = 1e-2 in/s: 0.287 μ N) alike.
+    A regularisation on the step's slip with a fixed ε = 1e-3 in gives 0.003 … 1.0 μ N here."""
+    block = _block(n=2)
+    k, pen, mu, v_eps = 1e3, 1e-3, 0.3, 1e-2
+    contact = PenaltyContact(
+        block, [Plane((0, 0, 0))], k, friction=mu, slip_rate_regularisation=v_eps
+    )
+    u0 = np.zeros(3 * len(block.X))
+    u0[2::3] = -pen
+    normal = k * block.area.sum() * pen
+    expected = mu * normal * speed / np.hypot(speed, v_eps)
+    for dt in (1e-3, 1e-2, 0.1, 1.0):
+        contact.start_step(u0, dt)
+        u = u0.copy()
+        u[0::3] += speed * dt
+        f, _K = contact.forces(u, 0.0)
+        assert f[:, 0].sum() == pytest.approx(expected, rel=1e-12)
+
+
+def test_friction_step_time_must_be_positive():
+    contact = PenaltyContact(_block(n=1), [Plane((0, 0, 0))], 1e3, friction=0.3)
+    with pytest.raises(ValueError, match=r"dt = 0\.0: a step's time must be > 0 s"):
+        contact.start_step(np.zeros(3), 0.0)
 
 
 def test_friction_tangent_matches_finite_differences():
@@ -174,7 +206,7 @@ def test_friction_tangent_matches_finite_differences():
     rng = np.random.default_rng(5)
     u0 = rng.uniform(-1e-3, 1e-3, 3 * len(block.X))
     u0[2::3] = -2e-3
-    contact.start_step(u0)
+    contact.start_step(u0, 1.0)  # ε = v_ε Δt = 1e-3 in: the slips below straddle it
     u = u0 + rng.uniform(-2e-4, 2e-4, u0.size)
     _f, K = contact.forces(u, 0.0)
     h = 1e-8
