@@ -114,6 +114,51 @@ def test_drape_restart_reproduces_the_uninterrupted_history(drape_runs, capsys, 
     assert (stopped / "fields" / "restart-step000004" / "displacement.bp").is_dir()
 
 
+#: The clamped drape to 0.5 in with a Newton limit that rejects attempts: at step 9 a
+#: predicted attempt fails, so the velocity predictor rests for 5 steps and is still
+#: resting at the checkpoint of step 10 (measured: 15 steps, 21 attempts, rejections at
+#: steps 1, 9, 10 and 13).
+CLAMPED = [
+    "mesh.cell=0.5",
+    "medium.bending_stiffness=3.4e-6",
+    "tools.friction=0.3",
+    "tools.holder_pressure=0.05",
+    "tows.compression_ratio=1",
+    "solver.max_iterations=6",
+    "loading.max_penetration=0.5",
+    "output.checkpoint_every=2",
+    "output.fields=false",
+    "output.plots=false",
+]
+
+
+def test_drape_restart_while_the_predictor_rests(shared_tmp, capsys, comm):
+    """The predictor's rest count is part of the checkpoint: a run stopped after step 11
+    and restarted from step 10 repeats the uninterrupted history (serially bit for bit)."""
+    case = load_case("drape", overrides=CLAMPED)
+    full, full_dir = run_case(case, shared_tmp / "clamped-full", comm)
+    assert full.status == "completed" and full.attempts > full.steps
+    stopped = shared_tmp / "clamped-stopped"
+    with pytest.raises(Stop):
+        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == 11))
+    comm.barrier()
+    meta = json.loads((stopped / CHECKPOINT_DIR / "step-000010" / "meta.json").read_text())
+    assert meta["predictor_rest"] > 0
+    rc = main(["run", "drape", "--out", str(stopped), *_args(CLAMPED), "--restart", "--quiet"])
+    capsys.readouterr()
+    assert rc == 0
+    comm.barrier()
+    _compare(
+        read_history(full_dir / "history.csv"),
+        read_history(stopped / "history.csv"),
+        comm,
+        floor=1e-9,  # two-rank MUMPS: see the module docstring
+    )
+    summary = json.loads((stopped / "summary.json").read_text())
+    assert summary["restarted_from_step"] == 10
+    assert summary["attempts"] == full.attempts
+
+
 @serial_only()
 def test_drape_killed_with_kill_9_then_restarted(drape_runs, tmp_path, capsys):
     """``kill -9`` mid-run (after five rows, maybe while a checkpoint is being written),
