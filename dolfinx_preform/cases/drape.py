@@ -94,6 +94,11 @@ The default v_ε = 0.02 in/s (2 % of the punch speed) is the smallest of 0.001, 
 0.02, 0.03, 0.05 in/s with which that run gets past the edge's slip at 2.1 in; slower
 slips are viscous, which lowers the force at 1.0 in by 0.8 % against v_ε = 0.001 in/s
 (0.0083 against 0.0112 lbf at 0.25 in, where the blank barely slides yet).
+Re-measured with it (``pytest -m slow``, cell 1/2 in, 0.02 psi): with slack tows the
+run reaches 2.5 in with the diagonal mirror off by 3.6 % (6.8 % before) and the edge
+drawn in 0.74 in; with tows in compression it reaches 2.5 in symmetric to 1e-14 (4.2e-7
+before). At cell 1/4 in, 0.05 psi, tied, the edge stays on the plates to 2.5 in (0.12 in
+left).
 
 **Following the symmetric branch.** ``solver.impose_symmetry`` ties every node pair
 the two diagonal mirrors swap, u(g X) = g u(X), by a penalty of the diagonal spring's

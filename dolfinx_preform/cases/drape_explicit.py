@@ -65,6 +65,7 @@ from mpi4py import MPI
 
 from ..exceptions import InputError
 from ..post.measures import corner_jacobians
+from ..post.wrinkles import LEVELS_FILE, write_levels
 from ..solver.explicit import (
     CentralDifference,
     Densities,
@@ -643,11 +644,10 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
                 shear.x.scatter_forward()
                 if writer is not None:
                     writer.write(row["penetration"])
-                if out_cfg.plots:
-                    frame = _gather_cells(run, shear.x.array, run.wrinkling_field())
-                    if frame is not None:
-                        frame["penetration"] = row["penetration"]
-                        frames.append(frame)
+                frame = _gather_cells(run, shear.x.array, run.wrinkling_field())
+                if frame is not None:
+                    frame["penetration"] = row["penetration"]
+                    frames.append(frame)
             if on_step is not None:
                 on_step(row, milestone, None)
 
@@ -669,6 +669,8 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
         explicit=xrun.summary(outcome),
     )
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
+    if comm.rank == 0:
+        write_levels(Path(run_dir) / LEVELS_FILE, frames)
     if out_cfg.plots and comm.rank == 0 and outcome.history:
         _plots(run, outcome, frames, Path(run_dir))
     comm.barrier()

@@ -8,7 +8,9 @@
 ``DIR/drape.png``    oblique and top renders at the output levels, coloured by shear angle;
 ``DIR/shear_map.png`` shear angle over the undeformed blank at the last output level;
 ``DIR/wrinkling_map.png`` the wrinkling field (:meth:`.drape.Drape.wrinkling_field`) there;
-``DIR/curves.png``   punch force, draw-in and energies against the punch travel.
+``DIR/curves.png``   punch force, draw-in and energies against the punch travel;
+``DIR/levels.npz``   the blank's cell corners, shear and wrinkling at each output level
+                     (:func:`~..post.wrinkles.write_levels`; also for a run that stopped).
 
 Units: in, lbf, s, lbf·in, degrees.
 """
@@ -23,6 +25,7 @@ from mpi4py import MPI
 
 from .. import __version__
 from ..config import case_to_dict, case_to_toml
+from ..post.wrinkles import LEVELS_FILE, write_levels
 from ..results import (
     HISTORY_FILE,
     SUMMARY_FILE,
@@ -119,7 +122,7 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
                 shear.x.scatter_forward()
             if due and writer is not None:
                 writer.write(row["penetration"])
-            if milestone and out_cfg.plots:
+            if milestone:  # the pictures' and levels.npz's state at the output level
                 frame = _gather_cells(run, shear.x.array, run.wrinkling_field())
                 if frame is not None:
                     frame["penetration"] = row["penetration"]
@@ -140,6 +143,8 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
         restarted_from_step=resume.step if resume is not None else None,
     )
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
+    if comm.rank == 0:
+        write_levels(Path(run_dir) / LEVELS_FILE, frames)
     if out_cfg.plots and comm.rank == 0 and outcome.history:
         _plots(run, outcome, frames, Path(run_dir))
     comm.barrier()  # every rank returns once the pictures are on disk

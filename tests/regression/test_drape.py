@@ -11,6 +11,7 @@ from mpi4py import MPI
 from dolfinx_preform.cases.drape import HISTORY_COLUMNS, Drape
 from dolfinx_preform.cli import main
 from dolfinx_preform.config import load_case
+from dolfinx_preform.post.wrinkles import read_levels
 from dolfinx_preform.results import read_history
 
 #: The reduced drape of CI: cell 1/2 in (256 + 256 elements), the punch to 0.2 in.
@@ -99,6 +100,13 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
     assert drawin["corners_on_tows_kinematic"] == pytest.approx(0.0046377, rel=1e-4)
     for name in ("case.toml", "curves.png", "drape.png", "shear_map.png", "wrinkling_map.png"):
         assert (Path(out) / name).is_file(), name
+    # the state at the output levels (0.1 and 0.2 in), for post-processing
+    levels = read_levels(out)
+    assert list(levels["penetration"]) == pytest.approx([0.1, 0.2])
+    assert levels["x"].shape == (2, summary["mesh"]["shells"], 4, 3)
+    # the pole (the top of the deformed blank) rises with the punch
+    assert levels["x"][-1][..., 2].max() == pytest.approx(0.2, abs=1e-3)
+    assert np.nanmax(levels["wrinkling"][-1]) == pytest.approx(hist["wrinkling"][-1])
 
 
 def test_restart_of_a_drape_without_a_checkpoint_is_refused(shared_tmp):
@@ -382,14 +390,16 @@ def _assert_clamped_drape_is_physical(run, out):
 @pytest.mark.slow
 def test_clamped_drape_at_cell_1_2_reaches_2_5_in():
     """``pytest -m slow``: with slack tows (the default) the clamped drape reaches 2.5 in
-    with every step converged (measured: 349 steps, 4034 Newton iterations, 54 s on a
-    loaded machine; edge drawn in 0.75 in, 0.12 in left on the plates). The pole tows
-    stay at 90° ± 1°, tow strains below 1e-3, kinetic and dissipated energy below 5 % of
-    the punch work, the diagonal tows' corners drawn in as the kinematics says. Not met,
-    and so not asserted: the exact symmetries (measured: the diagonal mirror and the 180°
-    rotation off by 6.8 %: a bifurcation that the holder's friction starts, see
-    :mod:`dolfinx_preform.cases.drape`) and "no wrinkles" (indicator 43° in the
-    definition that still counted the fold over the plates' edge)."""
+    with every step converged (measured with the slip-rate friction and the velocity
+    predictor: 329 steps, 4398 Newton iterations, 105 s on a loaded machine; edge drawn
+    in 0.74 in, 0.14 in left on the plates; 5850 iterations with ``solver.predictor =
+    "none"``). The pole tows stay at 90° ± 1°, tow strains below 1e-3, kinetic and
+    dissipated energy below 5 % of the punch work (0.02 %, 0.8 %), the diagonal tows'
+    corners drawn in as the kinematics says (0.721 against 0.727 in). Not met, and so not
+    asserted: the exact symmetries (measured: the diagonal mirror off by 3.6 %, the 180°
+    rotation by 2.3 %: a bifurcation that the holder's friction starts, see
+    :mod:`dolfinx_preform.cases.drape`) and "no wrinkles" (indicator 41° over the free
+    blank)."""
     _assert_clamped_drape_is_physical(*_clamped(0.0))
 
 
@@ -397,10 +407,10 @@ def test_clamped_drape_at_cell_1_2_reaches_2_5_in():
 def test_clamped_drape_with_tows_in_compression_keeps_its_symmetries():
     """``pytest -m slow``: tows that keep their EA in compression (as the thesis'
     LS-DYNA trusses) reach 2.5 in with the same physics and keep the exact symmetries:
-    measured at the end 4.2e-7 (diagonal mirror), 1.2e-7 (180° rotation), serially, 166
-    steps, 3114 Newton iterations, 49 s. Along the way the error rises to 8e-5 during
-    the snaps at 2.28–2.41 in (the kinetic energy's peaks) and decays again; only the end
-    state is checked here."""
+    measured at the end 9.6e-15 (diagonal mirror), 2.7e-15 (180° rotation), serially,
+    239 steps, 4083 Newton iterations, 90 s on a loaded machine (with the step-slip
+    friction before session 8: 4.2e-7 at the end, 8e-5 during the snaps at 2.28–2.41 in).
+    Only the end state is checked here."""
     run, out = _clamped(1.0)
     _assert_clamped_drape_is_physical(run, out)
     errs = run.symmetry_errors()
@@ -411,8 +421,8 @@ def test_clamped_drape_with_tows_in_compression_keeps_its_symmetries():
 def test_clamped_drape_with_slack_tows_follows_the_symmetric_branch_when_tied():
     """``pytest -m slow``: the clamped run with slack tows that bifurcates (above) with
     ``solver.impose_symmetry``: the same physics to 2.5 in, and the exact symmetries to
-    rounding (measured: 0 to print precision, 279 steps, 3365 Newton iterations against
-    the free run's 349 and 4034)."""
+    rounding (measured: 0 to print precision, 306 steps, 4097 Newton iterations against
+    the free run's 329 and 4398)."""
     run, out = _clamped(0.0, "solver.impose_symmetry=true")
     _assert_clamped_drape_is_physical(run, out)
     errs = run.symmetry_errors()

@@ -21,6 +21,7 @@ from dolfinx_preform.cases.drape import HISTORY_COLUMNS, Drape
 from dolfinx_preform.cases.drape_explicit import DRAPE_ENERGY_COLUMNS, ExplicitDrape
 from dolfinx_preform.cli import main
 from dolfinx_preform.config import load_case
+from dolfinx_preform.post.wrinkles import read_levels
 from dolfinx_preform.references import ANGLE_TOLERANCE, FORCE_TOLERANCE, REFERENCE_DIR
 from dolfinx_preform.references_drape import (
     DRAPE_REFERENCES,
@@ -155,6 +156,8 @@ def test_preform_run_drape_explicit_writes_its_results(shared_tmp):
     assert qs["enforced"] is False and qs["passed"] is False
     assert summary["explicit"]["max_energy_balance_error"] < 1e-2
     assert (out / "fields").is_dir() and (out / "case.toml").is_file()
+    levels = read_levels(out)  # the state at the output levels, as the implicit run's
+    assert list(levels["penetration"]) == pytest.approx([0.0025, 0.005])
 
 
 def test_explicit_drape_can_enforce_the_quasi_static_check(shared_tmp):
