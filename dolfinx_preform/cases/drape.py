@@ -98,7 +98,11 @@ Re-measured with it (``pytest -m slow``, cell 1/2 in, 0.02 psi): with slack tows
 run reaches 2.5 in with the diagonal mirror off by 3.6 % (6.8 % before) and the edge
 drawn in 0.74 in; with tows in compression it reaches 2.5 in symmetric to 1e-14 (4.2e-7
 before). At cell 1/4 in, 0.05 psi, tied, the edge stays on the plates to 2.5 in (0.12 in
-left).
+left). On the thesis mesh (0.05 psi, tied, going on past the opening) the run reaches
+2.5 in exactly symmetric, with the punch force at 2.25 in 0.394 lbf (0.151 before), the
+edge into the opening at 2.44 in, and the flank still wrinkled (indicator 37.6°, crests
+1.03 in apart and 0.045 in high at 2.25 in); free, it fails at 2.439 in, 4.5 % off the
+diagonal mirror (the README has the table).
 
 **Following the symmetric branch.** ``solver.impose_symmetry`` ties every node pair
 the two diagonal mirrors swap, u(g X) = g u(X), by a penalty of the diagonal spring's
