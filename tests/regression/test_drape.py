@@ -302,25 +302,24 @@ def test_impose_symmetry_is_checked():
         _case(**{"solver.impose_symmetry": "true", "mesh.width": "7"})
 
 
+#: The clamped drape at cell 1/2 in: the thesis shells' bending stiffness (3.4e-6 lbf·in)
+#: and friction 0.3 (its holder pressure and the rest per test).
+CLAMPED = ["mesh.cell=0.5", "medium.bending_stiffness=3.4e-6", "tools.friction=0.3"]
+
+
 def _clamped_to_half_inch(*steps: str):
-    """The clamped drape at cell 1/2 in (0.05 psi, friction 0.3, tows in compression,
-    the thesis shells' D) to 0.5 in, with the ``steps`` sets: its outcome."""
-    case = load_case(
-        "drape",
-        overrides=[
-            "mesh.cell=0.5",
-            "medium.bending_stiffness=3.4e-6",
-            "tools.friction=0.3",
-            "tools.holder_pressure=0.05",
-            "tows.compression_ratio=1",
-            "solver.stall_iterations=4",
-            "loading.max_penetration=0.5",
-            "output.fields=false",
-            "output.plots=false",
-            "output.checkpoint_every=0",
-            *steps,
-        ],
-    )
+    """The clamped drape at 0.05 psi with tows in compression to 0.5 in, with the
+    ``steps`` sets: its outcome."""
+    sets = [
+        "tools.holder_pressure=0.05",
+        "tows.compression_ratio=1",
+        "solver.stall_iterations=4",
+        "loading.max_penetration=0.5",
+        "output.fields=false",
+        "output.plots=false",
+        "output.checkpoint_every=0",
+    ]
+    case = load_case("drape", overrides=[*CLAMPED, *sets, *steps])
     out = Drape(case, MPI.COMM_WORLD).run()
     assert out.status == "completed", out.reason
     return out
@@ -355,19 +354,10 @@ def test_the_velocity_predictor_keeps_the_answer_with_fewer_iterations():
 
 
 def _clamped(compression_ratio: float, *extra: str):
-    """The clamped drape at cell 1/2 in to 2.5 in: the thesis shells' bending stiffness
-    (3.4e-6 lbf·in), friction 0.3, holder pressure 0.02 psi (and the ``extra`` sets)."""
-    case = load_case(
-        "drape",
-        overrides=[
-            "mesh.cell=0.5",
-            "medium.bending_stiffness=3.4e-6",
-            "tools.friction=0.3",
-            "tools.holder_pressure=0.02",
-            f"tows.compression_ratio={compression_ratio!r}",
-            *extra,
-        ],
-    )
+    """The clamped drape (:data:`CLAMPED`) at 0.02 psi to 2.5 in (and the ``extra``
+    sets)."""
+    sets = ["tools.holder_pressure=0.02", f"tows.compression_ratio={compression_ratio!r}"]
+    case = load_case("drape", overrides=[*CLAMPED, *sets, *extra])
     run = Drape(case, MPI.COMM_WORLD)
     return run, run.run()
 

@@ -75,6 +75,22 @@ def _compare(full, restarted, comm, *, floor=0.0):
             np.testing.assert_allclose(b, a, rtol=1e-10, atol=atol, err_msg=col)
 
 
+def _restart_and_compare(stopped, sets, full_dir, capsys, comm) -> dict:
+    """``preform run drape --restart`` on ``stopped``; its history must be the
+    uninterrupted run's (in ``full_dir``). Returns the restarted run's summary."""
+    rc = main(["run", "drape", "--out", str(stopped), *_args(sets), "--restart", "--quiet"])
+    capsys.readouterr()
+    assert rc == 0
+    comm.barrier()
+    _compare(
+        read_history(full_dir / "history.csv"),
+        read_history(stopped / "history.csv"),
+        comm,
+        floor=1e-9,  # two-rank MUMPS: see the module docstring
+    )
+    return json.loads((stopped / "summary.json").read_text())
+
+
 @pytest.fixture(scope="module")
 def drape_runs(tmp_path_factory):
     """The reduced drape uninterrupted, and stopped after step 5 (checkpoint at 4)."""
@@ -96,17 +112,7 @@ def test_drape_restart_reproduces_the_uninterrupted_history(drape_runs, capsys, 
     assert len(read_history(stopped / "history.csv")["step"]) == 5
     ck = sorted((stopped / CHECKPOINT_DIR).iterdir())
     assert [p.name for p in ck] == ["step-000004"]  # older checkpoints are removed
-    rc = main(["run", "drape", "--out", str(stopped), *_args(DRAPE), "--restart", "--quiet"])
-    capsys.readouterr()
-    assert rc == 0
-    comm.barrier()
-    _compare(
-        read_history(full_dir / "history.csv"),
-        read_history(stopped / "history.csv"),
-        comm,
-        floor=1e-9,  # two-rank MUMPS: see the module docstring
-    )
-    summary = json.loads((stopped / "summary.json").read_text())
+    summary = _restart_and_compare(stopped, DRAPE, full_dir, capsys, comm)
     assert summary["status"] == "completed" and summary["restarted_from_step"] == 4
     assert summary["steps"] == full.steps
     assert summary["newton_iterations"] == full.newton_iterations
@@ -144,17 +150,7 @@ def test_drape_restart_while_the_predictor_rests(shared_tmp, capsys, comm):
     comm.barrier()
     meta = json.loads((stopped / CHECKPOINT_DIR / "step-000010" / "meta.json").read_text())
     assert meta["predictor_rest"] > 0
-    rc = main(["run", "drape", "--out", str(stopped), *_args(CLAMPED), "--restart", "--quiet"])
-    capsys.readouterr()
-    assert rc == 0
-    comm.barrier()
-    _compare(
-        read_history(full_dir / "history.csv"),
-        read_history(stopped / "history.csv"),
-        comm,
-        floor=1e-9,  # two-rank MUMPS: see the module docstring
-    )
-    summary = json.loads((stopped / "summary.json").read_text())
+    summary = _restart_and_compare(stopped, CLAMPED, full_dir, capsys, comm)
     assert summary["restarted_from_step"] == 10
     assert summary["attempts"] == full.attempts
 
