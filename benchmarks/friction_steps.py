@@ -15,10 +15,13 @@ Why: the friction on the tools was regularised on the step's slip with a fixed l
 w/√(|w|² + ε²); as the steps shrink a sliding node's slip per step falls below ε and its
 friction with it, so the answer followed the step size (measured with ε = 1e-3 in at cell
 1/2 in: the force at 1.0 in fell from 0.145 to 0.071 lbf between max_step 0.1 and
-0.0025 in). The friction is now regularised on the slip *rate*
-(``tools.slip_rate_regularisation``, in/s), which does not depend on the step.
+0.0025 in). Session 8 regularised it on the slip *rate* (``tools.friction_law =
+"slip_rate"``, ``tools.slip_rate_regularisation`` in/s), which does not depend on the
+step but creeps below v_ε; session 9's default ``"stick_slip"`` sticks elastically up to
+``tools.stick_length`` (in) and slides at the full coefficient beyond, carrying the
+elastic slip from step to step. The JSON holds all three laws' records.
 
-``--set`` adds case overrides to every run (e.g. ``tools.slip_rate_regularisation=0.05``).
+``--set`` adds case overrides to every run (e.g. ``tools.friction_law=slip_rate``).
 Results merge into benchmarks/results/friction_steps.json, keyed by cell, travel, ranks
 and sets. Units: in, lbf, s, lbf·in.
 """

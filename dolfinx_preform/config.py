@@ -796,8 +796,12 @@ class ToolsConfig(_Model):
     Contact is nodal penalty: pressure k · penetration (``penalty`` psi/in; 0 picks
     10 · E_max · t / h², see ``dolfinx_preform.cases.drape.penalty_stiffness``). The plates'
     inner edge is rounded with ``holder_edge_radius``. ``friction`` is a Coulomb
-    coefficient on every tool, regularised on the slip rate below
-    ``slip_rate_regularisation`` (in/s; the punch moves at ``loading.punch_speed``)."""
+    coefficient on every tool. ``friction_law`` regularises it: ``"stick_slip"`` (the
+    default) sticks elastically up to ``stick_length`` (in) of slip and slides at the full
+    coefficient beyond, with the elastic slip carried from step to step (and in the
+    checkpoints); ``"slip_rate"`` is viscous below ``slip_rate_regularisation`` (in/s; the
+    punch moves at ``loading.punch_speed``), without history (the default of session 8's
+    code). See ``dolfinx_preform.solver.nodal.PenaltyContact``."""
 
     _section: ClassVar[str] = "tools"
 
@@ -807,9 +811,19 @@ class ToolsConfig(_Model):
     holder_edge_radius: float = _real(0.1, "radius of the plates' inner edge, in", gt=0)
     penalty: float = _real(0.0, "contact penalty, psi/in (0: the documented rule)", ge=0)
     friction: float = _real(0.0, "Coulomb friction coefficient on the tools", ge=0, le=2)
+    friction_law: Literal["stick_slip", "slip_rate"] = Field(
+        "stick_slip",
+        description="regularisation of the Coulomb friction: 'stick_slip' (elastic stick up "
+        "to stick_length, then sliding at the full coefficient; a return mapping with the "
+        "elastic slip as history) or 'slip_rate' (viscous below slip_rate_regularisation, no "
+        "history)",
+    )
+    stick_length: float = _real(
+        1e-3, "elastic slip before a node slides (friction_law = 'stick_slip'), in", gt=0
+    )
     slip_rate_regularisation: float = _real(
         0.02,
-        "slip rate below which friction is viscous (regularised Coulomb), in/s",
+        "slip rate below which friction is viscous (friction_law = 'slip_rate'), in/s",
         gt=0,
     )
     holder_pressure: float = _real(

@@ -277,6 +277,8 @@ class Drape:
             self.penalty,
             friction=tl.friction,
             slip_rate_regularisation=tl.slip_rate_regularisation,
+            friction_law=tl.friction_law,
+            stick_length=tl.stick_length,
         )
         mass = case.loading.mass_scale * lumped_mass(sys_).function.x.array
         self.inertia = BackwardEulerInertia(self.nodes, mass)
@@ -683,6 +685,7 @@ class Drape:
             # accepted
             kin, d_diss = self.inertia.finish_step(x.array_r)
             inertia_n = self.inertia.snapshot()
+            self.contact.commit(x.array_r, target)
             sys_.medium.commit()
             x.copy(u_n)
             dd = target - ctl.load

@@ -9,13 +9,16 @@ numbers, so any number of ranks can restart it):
   quadrature point (``medium.*``);
 * the backward-Euler inertia's state, every array of its ``snapshot()``: the previous
   displacement and velocity (in, in/s), per node (``inertia.*``);
+* with ``tools.friction_law = "stick_slip"`` and friction, the tools' elastic slips
+  (:attr:`~..solver.nodal.PenaltyContact.e_n`, in), per node and tool
+  (``contact.elastic_slip``);
 * in ``meta.json``: the step control (punch position, next increment), the step, Newton
   iteration and attempt counters, the load-loop time, the running sums (punch work and
   dissipated energy, lbf·in; the last punch force, lbf, for the trapezoidal work) and
   every history row so far; on rank 0 the frames of the pictures (``frames.pkl``).
 
 Nothing else carries over a step: the tows start each step from N(u) (MIP), the
-contact's friction reference is the step's start position (taken from ``u_n``), the
+contact's step motion is measured from the step's start position (taken from ``u_n``), the
 symmetry spring and the Dirichlet data have no state, and the first-step predictor acts
 at step 0 only (a checkpoint is never at step 0). Units: in, lbf, s, psi, lbf·in.
 """
@@ -65,6 +68,15 @@ class DrapeLoopState:
     vector: object = None  # set by restore_drape(): the converged vector
 
 
+#: Checkpoint array of the tools' friction history (PenaltyContact.e_n), (nodes, 3 · tools).
+CONTACT_SLIP = "contact.elastic_slip"
+
+
+def _per_node(e: np.ndarray) -> np.ndarray:
+    """(tools, nodes, 3) → (nodes, 3 · tools)."""
+    return np.ascontiguousarray(e.transpose(1, 0, 2).reshape(e.shape[1], -1))
+
+
 def _fields(state) -> dict[str, np.ndarray]:
     return {f.name: getattr(state, f.name) for f in dataclasses.fields(state)}
 
@@ -90,6 +102,8 @@ class DrapeCheckpointer:
         arrays.update({k: ("qp", v) for k, v in medium_arrays(sys_.medium).items()})
         for name, a in _fields(run.inertia.snapshot()).items():
             arrays[f"inertia.{name}"] = ("node", np.asarray(a).reshape(len(keys["node"]), -1))
+        if run.contact.has_history:  # the friction's elastic slips, per node and tool
+            arrays[CONTACT_SLIP] = ("node", _per_node(run.contact.e_n))
         meta = {
             "run": RUN_KIND,
             "load": state.load,
@@ -138,6 +152,18 @@ def restore_drape(run, checkpoint: Path, meta: dict) -> DrapeLoopState:
             raise InputError("--restart", f"{checkpoint}: no inertia state {name!r}")
         values[name] = arrays[f"inertia.{name}"].reshape(np.shape(a)).copy()
     run.inertia.restore(dataclasses.replace(snap, **values))
+    if run.contact.has_history:
+        if CONTACT_SLIP not in arrays:
+            raise InputError(
+                "tools.friction_law",
+                f"{checkpoint} holds no elastic slips (written with the 'slip_rate' friction "
+                "or before 'stick_slip' existed): must be 'slip_rate' to go on from it "
+                "(--set tools.friction_law=slip_rate)",
+            )
+        e = run.contact.e_n
+        run.contact.e_n = (
+            arrays[CONTACT_SLIP].reshape(e.shape[1], e.shape[0], 3).transpose(1, 0, 2).copy()
+        )
     sys_.store(u_n)
     return DrapeLoopState(
         step=int(meta["step"]),

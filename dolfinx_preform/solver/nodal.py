@@ -14,13 +14,21 @@ position x_i = X_i + u_i and tool gap g(x_i) stores
 
 with n = ∇g the tool's outward normal and k the penalty (psi/in: pressure per unit
 penetration), so the contact pressure is p = k ⟨−g⟩. Frictionless by default; with a
-Coulomb coefficient μ the tangential force is regularised on the slip *rate*
-(:class:`PenaltyContact`, ``friction``): a node sliding faster than the regularisation
-speed v_ε feels μ p a_i, and a slower one a share of it, whatever the load step. (A
-regularisation on the step's slip, w/√(|w|² + ε²) with a fixed length ε, makes the
-friction vanish as the steps shrink: measured on the clamped drape at cell 1/2 in, the
-punch force at 1.0 in fell from 0.145 to 0.071 lbf as loading.max_step went from 0.1 to
-0.0025 in.) Units: in, lbf, psi, s.
+Coulomb coefficient μ (:class:`PenaltyContact`, ``friction``) the tangential force is
+regularised in one of two ways (``friction_law``):
+
+* ``"stick_slip"`` (the default): a return mapping. Each node in contact carries an
+  elastic slip e, |e| ≤ s_e (``stick_length``, in); it sticks with force μ p a_i e/s_e
+  and slides at μ p a_i beyond s_e, so steady sliding feels the full Coulomb force
+  whatever the load step, and a node held below it does not creep. The history e is
+  committed after each converged step (:meth:`PenaltyContact.commit`).
+* ``"slip_rate"``: on the slip *rate*, no history: a node sliding faster than v_ε
+  feels μ p a_i, a slower one a share of it (viscous), whatever the load step.
+
+(A regularisation on the step's slip, w/√(|w|² + ε²) with a fixed length ε and no
+history, makes the friction vanish as the steps shrink: measured on the clamped drape at
+cell 1/2 in, the punch force at 1.0 in fell from 0.145 to 0.071 lbf as loading.max_step
+went from 0.1 to 0.0025 in.) Units: in, lbf, psi, s.
 
 **Inertia** (:class:`BackwardEulerInertia`): lumped mass m_i, backward Euler,
 f_i = m_i (u_i − u_i,n − Δt v_i,n) / Δt², K_i = m_i / Δt² I.
@@ -41,6 +49,7 @@ import dolfinx.fem as fem  # isort: skip
 import ufl  # isort: skip
 
 __all__ = [
+    "FRICTION_LAWS",
     "BackwardEulerInertia",
     "NodalSpace",
     "PairPenalty",
@@ -48,6 +57,10 @@ __all__ = [
     "PointSpring",
     "add_blocks",
 ]
+
+
+#: Regularisations of the tools' Coulomb friction (:class:`PenaltyContact`).
+FRICTION_LAWS = ("stick_slip", "slip_rate")
 
 
 class NodalSpace:
@@ -117,21 +130,58 @@ class PenaltyContact(_Term):
         tools: :class:`~..tools.Tool` objects.
         penalty: k (psi/in), one for all tools.
         friction: Coulomb coefficient μ ≥ 0 (0: frictionless).
-        slip_rate_regularisation: v_ε (in/s): the tangential force is
-            μ p a_i ṡ/√(|ṡ|² + v_ε²), ṡ = w/Δt the tangential slip rate over the step
-            (w the slip, Δt the step's time, :meth:`start_step`); sliding slower than v_ε
-            is viscous.
+        friction_law: how the Coulomb law is regularised (:data:`FRICTION_LAWS`):
+
+            * ``"stick_slip"``: elastic stick, then Coulomb sliding, by a return mapping
+              with history. Each node in contact with a tool carries an elastic slip e
+              (in, tangent to the tool), |e| ≤ s_e = ``stick_length``; the tangential
+              force is μ N e / s_e. A step's trial e_tr = P(e_n + Δx) (P the tangent
+              projector at the current position, Δx the step's motion): sticking while
+              |e_tr| ≤ s_e, sliding at μ N e_tr / |e_tr| beyond. :meth:`commit` stores
+              e_{n+1} = e_tr min(1, s_e / |e_tr|) after a converged step. Steady sliding
+              feels the full μ N whatever the load step, and a node held below μ N does
+              not creep.
+            * ``"slip_rate"``: μ N ṡ/√(|ṡ|² + v_ε²), ṡ = w/Δt the slip rate over the step
+              (w the step's slip, Δt its time, :meth:`start_step`), v_ε =
+              ``slip_rate_regularisation`` (in/s); no history, but sliding slower than v_ε
+              is viscous (it creeps under any force) and the stick stiffness μ N / (v_ε Δt)
+              grows as the steps shrink.
+        stick_length: s_e (in), the elastic slip of ``"stick_slip"`` before sliding.
+        slip_rate_regularisation: v_ε (in/s) of ``"slip_rate"``.
     """
 
-    def __init__(self, nodes, tools, penalty: float, friction=0.0, slip_rate_regularisation=0.02):
+    def __init__(
+        self,
+        nodes,
+        tools,
+        penalty: float,
+        friction=0.0,
+        slip_rate_regularisation=0.02,
+        *,
+        friction_law: str = "stick_slip",
+        stick_length: float = 1e-3,
+    ):
         super().__init__(nodes)
+        if friction_law not in FRICTION_LAWS:
+            raise ValueError(f"friction_law = {friction_law!r}: must be one of {FRICTION_LAWS}")
+        if not stick_length > 0.0:
+            raise ValueError(f"stick_length = {stick_length!r}: must be > 0 in")
         self.tools = list(tools)
         self.k = float(penalty)
         self.mu = float(friction)
+        self.law = friction_law
+        self.s_e = float(stick_length)
         self.v_eps = float(slip_rate_regularisation)
         self.eps = self.v_eps  # slip (in) over which the step's friction saturates: v_ε Δt
         self.x_n = nodes.X.copy()  # positions at the start of the step (friction)
+        # committed elastic slip per tool and owned node (in; "stick_slip")
+        self.e_n = np.zeros((len(self.tools), nodes.n_owned, 3))
         self._cache = None
+
+    @property
+    def has_history(self) -> bool:
+        """Whether the friction carries a state from step to step (:attr:`e_n`)."""
+        return self.mu > 0.0 and self.law == "stick_slip"
 
     def start_step(self, u: np.ndarray, dt: float):
         """Begin a step of time ``dt`` (s) from the state u (the slip is measured from it)."""
@@ -140,6 +190,31 @@ class PenaltyContact(_Term):
         self.x_n = self.nodes.positions(u).copy()
         self.eps = self.v_eps * float(dt)
         self._cache = None
+
+    def commit(self, u: np.ndarray, load: float):
+        """Store the elastic slips of the converged state u ("stick_slip"; call once per
+        accepted step, after :meth:`start_step` of that step)."""
+        if not self.has_history:
+            return
+        x = self.nodes.positions(u)
+        e_new = np.zeros_like(self.e_n)
+        for ti, (_tool, g, n, _H) in enumerate(self._tool_terms(x, load)):
+            act = g < 0.0
+            if act.any():
+                e_tr = self._trial(ti, act, x, n[act])[0]
+                r = np.linalg.norm(e_tr, axis=1)
+                scale = np.minimum(1.0, self.s_e / np.maximum(r, 1e-300))
+                e_new[ti, act] = e_tr * scale[:, None]
+        self.e_n = e_new
+        self._cache = None
+
+    def _trial(self, ti, act, x, n):
+        """(e_tr, v): the trial elastic slip P(e_n + Δx) and v = e_n + Δx."""
+        v = x[act] - self.x_n[act]
+        if self.law == "stick_slip":
+            v = v + self.e_n[ti, act]
+        e_tr = v - np.einsum("ni,ni->n", n, v)[:, None] * n
+        return e_tr, v
 
     def _tool_terms(self, x, load):
         for tool in self.tools:
@@ -154,7 +229,7 @@ class PenaltyContact(_Term):
         a = self.nodes.area
         f = np.zeros_like(x)
         K = np.zeros((len(x), 3, 3))
-        for _tool, g, n, H in self._tool_terms(x, load):
+        for ti, (_tool, g, n, H) in enumerate(self._tool_terms(x, load)):
             pen = np.maximum(-g, 0.0)
             act = pen > 0.0
             if not act.any():
@@ -166,31 +241,43 @@ class PenaltyContact(_Term):
                 na[:, :, None] * na[:, None, :] - pa[:, None, None] * H[act]
             )
             if self.mu > 0.0:
-                ft, Kt = self._friction(x[act] - self.x_n[act], na, H[act], ka, pa)
+                ft, Kt = self._friction(ti, act, x, na, H[act], ka, pa)
                 f[act] += ft
                 K[act] += Kt
         self._cache = (key, (f, K))
         return f, K
 
-    def _friction(self, dx, n, H, ka, pen):
-        """Regularised Coulomb: the tool drags the node with −μ N t(w), N = k a ⟨−g⟩,
-        t(w) = w / √(|w|² + ε²), w = (I − nnᵀ)Δx the slip of the step and ε = v_ε Δt
-        (so t = ṡ/√(|ṡ|² + v_ε²) with ṡ = w/Δt); its residual share is +μ N t.
+    def _friction(self, ti, act, x, n, H, ka, pen):
+        """The tool drags the node with −μ N t, N = k a ⟨−g⟩; its residual share is +μ N t.
+
+        "slip_rate": t = w / √(|w|² + ε²), w = P Δx the step's slip and ε = v_ε Δt (so
+        t = ṡ/√(|ṡ|² + v_ε²) with ṡ = w/Δt). "stick_slip": t = e_tr / max(|e_tr|, s_e),
+        e_tr = P (e_n + Δx).
 
         The tangent is exact: with n = ∇g(x) rotating as the node moves (dn = ∇²g dx),
-        dw/du = (I − nnᵀ) − (n · Δx) ∇²g − n (∇²g Δx)ᵀ.
+        d(P v)/du = P − (n · v) ∇²g − n (∇²g v)ᵀ for v = Δx (+ e_n).
         """
         eye = np.eye(3)[None]
         Pn = eye - n[:, :, None] * n[:, None, :]
-        w = np.einsum("nij,nj->ni", Pn, dx)
-        r = np.sqrt(np.einsum("ni,ni->n", w, w) + self.eps**2)
-        t = w / r[:, None]
+        w, v = self._trial(ti, act, x, n)
+        ww = np.einsum("ni,ni->n", w, w)
+        if self.law == "stick_slip":
+            r = np.sqrt(ww)
+            slide = r > self.s_e
+            rr = np.where(slide, r, self.s_e)
+            t = w / rr[:, None]
+            # d t / d w: (I − t tᵀ) / |w| sliding, I / s_e sticking
+            tt = np.where(slide[:, None, None], t[:, :, None] * t[:, None, :], 0.0)
+            dt_dw = (eye - tt) / rr[:, None, None]
+        else:
+            r = np.sqrt(ww + self.eps**2)
+            t = w / r[:, None]
+            dt_dw = (eye - t[:, :, None] * t[:, None, :]) / r[:, None, None]
         normal_force = ka * pen  # lbf
         f = self.mu * normal_force[:, None] * t
-        ndx = np.einsum("ni,ni->n", n, dx)
-        Hdx = np.einsum("nij,nj->ni", H, dx)
-        dw = Pn - ndx[:, None, None] * H - n[:, :, None] * Hdx[:, None, :]
-        dt_dw = (eye - t[:, :, None] * t[:, None, :]) / r[:, None, None]
+        nv = np.einsum("ni,ni->n", n, v)
+        Hv = np.einsum("nij,nj->ni", H, v)
+        dw = Pn - nv[:, None, None] * H - n[:, :, None] * Hv[:, None, :]
         K = self.mu * normal_force[:, None, None] * np.einsum("nij,njk->nik", dt_dw, dw)
         # dN/du = −k a n (the pressure grows as the gap closes)
         K -= self.mu * ka[:, None, None] * (t[:, :, None] * n[:, None, :])

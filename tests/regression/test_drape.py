@@ -326,26 +326,28 @@ def _clamped_to_half_inch(*steps: str):
 
 
 def test_the_clamped_drape_does_not_depend_on_the_load_step():
-    """The holder's friction is regularised on the slip rate, so the answer converges as
-    the steps shrink. Measured at 0.5 in: 0.04111 lbf with the default steps (max 0.1 in,
-    8 steps) and 0.04178 lbf with steps of 0.01 in (1.6 %; 0.04186 with 0.0025 in, the
-    symmetry imposed: ``benchmarks/friction_steps.py``); frictionless, 0.00116 lbf. The
-    friction regularised on the step's slip with a fixed length (1e-3 in) gave 0.0421
-    and 0.0184 lbf (max_step 0.1 and 0.005 in, symmetry imposed, on the way to 1.5 in):
-    it vanished as the steps shrank."""
+    """The holder's friction sticks elastically up to 1e-3 in and then slides at the full
+    Coulomb force, with that elastic slip carried from step to step
+    (``tools.friction_law = "stick_slip"``), so the answer converges as the steps shrink.
+    Measured at 0.5 in: 0.044978 lbf with the default steps (max 0.1 in, 10 steps) and
+    0.044980 lbf with steps of 0.01 in (5e-5 relative); frictionless, 0.00118 lbf. The
+    slip-rate law of session 8 gave 0.04111 against 0.04178 lbf (1.6 %: it creeps below
+    v_ε, and more so in longer steps), so the 0.5 % allowed here fails it; the
+    step-slip law before it gave 0.0421 and 0.0184 lbf (max_step 0.1 and 0.005 in,
+    symmetry imposed, on the way to 1.5 in): it vanished as the steps shrank."""
     coarse = _clamped_to_half_inch().history[-1]["punch_force"]
     fine = _clamped_to_half_inch("loading.max_step=0.01", "loading.initial_step=0.01")
     fine = fine.history[-1]["punch_force"]
-    assert coarse > 0.03  # the holder's friction holds (frictionless: 0.00116 lbf)
-    assert coarse == pytest.approx(fine, rel=0.03)
+    assert coarse > 0.03  # the holder's friction holds (frictionless: 0.00118 lbf)
+    assert coarse == pytest.approx(fine, rel=0.005)
 
 
 def test_the_velocity_predictor_keeps_the_answer_with_fewer_iterations():
     """``solver.predictor = "velocity"`` (the default) starts each step from
     u_n + Δt v_n; ``"none"`` from u_n. The clamped drape to 0.5 in: the same force to
-    the steps' own accuracy, in fewer Newton iterations (measured: 45 iterations in 8
-    steps against 102 in 11 steps and 3 rejected attempts; 0.04111 against 0.04126 lbf,
-    and 0.04178 lbf for both with steps of 0.01 in)."""
+    the steps' own accuracy, in fewer Newton iterations (measured: 79 iterations in 10
+    steps and 2 rejected attempts against 111 in 12 steps and 4 rejected attempts;
+    0.044978 against 0.044959 lbf, and 0.044980 lbf with steps of 0.01 in)."""
     vel = _clamped_to_half_inch()
     none = _clamped_to_half_inch("solver.predictor=none")
     assert vel.newton_iterations < none.newton_iterations
@@ -380,28 +382,30 @@ def _assert_clamped_drape_is_physical(run, out):
 @pytest.mark.slow
 def test_clamped_drape_at_cell_1_2_reaches_2_5_in():
     """``pytest -m slow``: with slack tows (the default) the clamped drape reaches 2.5 in
-    with every step converged (measured with the slip-rate friction and the velocity
-    predictor: 329 steps, 4398 Newton iterations, 105 s on a loaded machine; edge drawn
-    in 0.74 in, 0.14 in left on the plates; 5850 iterations with ``solver.predictor =
-    "none"``). The pole tows stay at 90° ± 1°, tow strains below 1e-3, kinetic and
-    dissipated energy below 5 % of the punch work (0.02 %, 0.8 %), the diagonal tows'
-    corners drawn in as the kinematics says (0.721 against 0.727 in). Not met, and so not
-    asserted: the exact symmetries (measured: the diagonal mirror off by 3.6 %, the 180°
-    rotation by 2.3 %: a bifurcation that the holder's friction starts, see
-    :mod:`dolfinx_preform.cases.drape`) and "no wrinkles" (indicator 41° over the free
-    blank)."""
+    with every step converged (measured with the stick-slip friction and the velocity
+    predictor: 292 steps, 4052 Newton iterations, 68 s on a loaded machine; edge drawn
+    in 0.73 in, 0.15 in left on the plates; with the slip-rate friction 329 steps and
+    4398 iterations). The pole tows stay at 90° ± 1°, tow strains below 1e-3, kinetic and
+    dissipated energy below 5 % of the punch work (0.008 %, 0.85 %), the diagonal tows'
+    corners drawn in as the kinematics says (0.721 against 0.727 in). Not asserted: the
+    exact symmetries (measured: the diagonal mirror off by 1.4e-6 at the end, the 180°
+    rotation by 1.0e-6; with the slip-rate friction 3.6 % and 2.3 %: a bifurcation that
+    the holder's friction starts, see :mod:`dolfinx_preform.cases.drape`) and "no
+    wrinkles" (indicator 41° over the free blank)."""
     _assert_clamped_drape_is_physical(*_clamped(0.0))
 
 
 @pytest.mark.slow
 def test_clamped_drape_with_tows_in_compression_keeps_its_symmetries():
     """``pytest -m slow``: tows that keep their EA in compression (as the thesis'
-    LS-DYNA trusses) reach 2.5 in with the same physics and keep the exact symmetries:
-    measured at the end 9.6e-15 (diagonal mirror), 2.7e-15 (180° rotation), serially,
-    239 steps, 4083 Newton iterations, 90 s on a loaded machine (with the step-slip
-    friction before session 8: 4.2e-7 at the end, 8e-5 during the snaps at 2.28–2.41 in).
-    Only the end state is checked here."""
-    run, out = _clamped(1.0)
+    LS-DYNA trusses), with the slip-rate friction (``tools.friction_law = "slip_rate"``),
+    reach 2.5 in with the same physics and keep the exact symmetries: measured at the end
+    9.3e-15 (diagonal mirror), 5.1e-15 (180° rotation), serially, 239 steps, 4080 Newton
+    iterations, 55 s on a loaded machine. With the stick-slip friction (the default) the
+    same run also reaches 2.5 in (259 steps, 5105 iterations) but leaves the symmetric
+    branch: 7.5 % off the diagonal mirror at the end; its viscous regime is what holds
+    this run on the symmetric branch. Only the end state is checked here."""
+    run, out = _clamped(1.0, "tools.friction_law=slip_rate")
     _assert_clamped_drape_is_physical(run, out)
     errs = run.symmetry_errors()
     assert max(errs[k] for k in ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")) < 1e-6
@@ -409,10 +413,12 @@ def test_clamped_drape_with_tows_in_compression_keeps_its_symmetries():
 
 @pytest.mark.slow
 def test_clamped_drape_with_slack_tows_follows_the_symmetric_branch_when_tied():
-    """``pytest -m slow``: the clamped run with slack tows that bifurcates (above) with
-    ``solver.impose_symmetry``: the same physics to 2.5 in, and the exact symmetries to
-    rounding (measured: 0 to print precision, 306 steps, 4097 Newton iterations against
-    the free run's 329 and 4398)."""
+    """``pytest -m slow``: the clamped run with slack tows (which bifurcates with the
+    slip-rate friction, above) with ``solver.impose_symmetry``: the same physics to
+    2.5 in, and the exact symmetries to
+    rounding (measured with the stick-slip friction: 0 to print precision, 292 steps,
+    4065 Newton iterations, against the free run's 292 and 4052; with the slip-rate
+    friction 306 steps and 4097 iterations, the free run 329 and 4398)."""
     run, out = _clamped(0.0, "solver.impose_symmetry=true")
     _assert_clamped_drape_is_physical(run, out)
     errs = run.symmetry_errors()

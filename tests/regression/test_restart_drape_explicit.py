@@ -122,8 +122,9 @@ def test_drape_restart_reproduces_the_uninterrupted_history(drape_runs, capsys, 
 
 #: The clamped drape to 0.5 in with a Newton limit that rejects attempts: at step 9 a
 #: predicted attempt fails, so the velocity predictor rests for 5 steps and is still
-#: resting at the checkpoint of step 10 (measured: 15 steps, 21 attempts, rejections at
-#: steps 1, 9, 10 and 13).
+#: resting at the checkpoint of step 10 (measured with the stick-slip friction: 13
+#: steps, 18 attempts, rejected attempts at steps 1, 5, 9, 10 and 12). The run carries
+#: the friction's elastic slips too: restarted without them, it fails (checked).
 CLAMPED = [
     "mesh.cell=0.5",
     "medium.bending_stiffness=3.4e-6",
@@ -153,6 +154,34 @@ def test_drape_restart_while_the_predictor_rests(shared_tmp, capsys, comm):
     summary = _restart_and_compare(stopped, CLAMPED, full_dir, capsys, comm)
     assert summary["restarted_from_step"] == 10
     assert summary["attempts"] == full.attempts
+
+
+def test_an_older_checkpoint_without_elastic_slips_is_refused(shared_tmp, capsys, comm):
+    """With friction, ``tools.friction_law = "stick_slip"`` (the default) carries each
+    node's elastic slip in the checkpoint. A checkpoint written before that law existed
+    (no ``friction_law`` in its case, which therefore counts as the default, and no
+    slips) cannot go on with it: one line naming the field, exit 2, nothing touched."""
+    sets = [*CLAMPED[:5], "loading.max_penetration=0.2", *CLAMPED[-3:]]
+    case = load_case("drape", overrides=[*sets, "tools.friction_law=slip_rate"])
+    stopped = shared_tmp / "older-checkpoint"
+    with pytest.raises(Stop):
+        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == 3))
+    comm.barrier()
+    (ck,) = (stopped / CHECKPOINT_DIR).iterdir()
+    if comm.rank == 0:  # what the session-8 code wrote: no friction_law, no stick_length
+        meta_file = ck / "meta.json"
+        meta = json.loads(meta_file.read_text())
+        for key in ("friction_law", "stick_length"):
+            del meta["case"]["tools"][key]
+        meta_file.write_text(json.dumps(meta))
+    comm.barrier()
+    before = files(stopped)
+    argv = ["run", "drape", "--out", str(stopped), *_args(sets), "--restart"]
+    line = one_line_exit_2(argv, capsys, comm, "tools.friction_law")
+    if comm.rank == 0:
+        assert "holds no elastic slips" in line and "slip_rate" in line
+    comm.barrier()
+    assert files(stopped) == before
 
 
 @serial_only()

@@ -153,7 +153,12 @@ def test_sliding_block_friction_force_is_coulomb(mu):
     block = _block()
     k, pen, v_eps = 1e3, 1e-3, 1e-2
     contact = PenaltyContact(
-        block, [Plane((0, 0, 0))], k, friction=mu, slip_rate_regularisation=v_eps
+        block,
+        [Plane((0, 0, 0))],
+        k,
+        friction=mu,
+        slip_rate_regularisation=v_eps,
+        friction_law="slip_rate",
     )
     u0 = np.zeros(3 * len(block.X))
     u0[2::3] = -pen
@@ -180,7 +185,12 @@ def test_sliding_block_friction_does_not_depend_on_the_step(speed):
     block = _block(n=2)
     k, pen, mu, v_eps = 1e3, 1e-3, 0.3, 1e-2
     contact = PenaltyContact(
-        block, [Plane((0, 0, 0))], k, friction=mu, slip_rate_regularisation=v_eps
+        block,
+        [Plane((0, 0, 0))],
+        k,
+        friction=mu,
+        slip_rate_regularisation=v_eps,
+        friction_law="slip_rate",
     )
     u0 = np.zeros(3 * len(block.X))
     u0[2::3] = -pen
@@ -200,15 +210,103 @@ def test_friction_step_time_must_be_positive():
         contact.start_step(np.zeros(3), 0.0)
 
 
-def test_friction_tangent_matches_finite_differences():
+def _slide(contact, u0, steps, load=0.0):
+    """Move every node of the block by the x offsets ``steps`` (in, after u0), one
+    committed step of 0.01 s each; the friction force (residual share, lbf) per step."""
+    u, out = u0.copy(), []
+    for dx in steps:
+        contact.start_step(u, 0.01)
+        u = u.copy()
+        u[0::3] += dx
+        out.append(contact.forces(u, load)[0][:, 0].sum())
+        contact.commit(u, load)
+    return np.array(out)
+
+
+def _pressed_block(mu=0.3, s_e=1e-3, n=2):
+    block = _block(n=n)
+    k, pen = 1e3, 1e-3
+    contact = PenaltyContact(block, [Plane((0, 0, 0))], k, friction=mu, stick_length=s_e)
+    u0 = np.zeros(3 * len(block.X))
+    u0[2::3] = -pen
+    return contact, u0, mu * k * block.area.sum() * pen  # lbf: μ N
+
+
+@pytest.mark.parametrize("step", [2e-4, 1e-3, 5e-3, 0.05])
+def test_stick_slip_friction_slides_at_mu_n_whatever_the_step(step):
+    """``friction_law = "stick_slip"``: a block dragged 0.1 in along x in steps of 2e-4 …
+    0.05 in feels the full Coulomb force μ N (to rounding) once it has slipped more than
+    the stick length s_e = 1e-3 in, for every step size; before that, the elastic
+    μ N · slip / s_e. (The slip-rate law gives μ N ṡ/√(ṡ² + v_ε²) instead, and the
+    step-slip law before it 0.003 … 1.0 μ N.)"""
+    contact, u0, mu_n = _pressed_block()
+    n = round(0.1 / step)
+    f = _slide(contact, u0, [step] * n)
+    slip = step * np.arange(1, n + 1)
+    np.testing.assert_allclose(f, mu_n * np.minimum(slip / 1e-3, 1.0), rtol=1e-12)
+
+
+def test_stick_slip_friction_holds_without_creep_and_reverses():
+    """Pushed 0.5 s_e and then held still, the block keeps ½ μ N (no creep: the slip-rate
+    law falls to 0 at rest); dragged on it slides at μ N; moved back by s_e it unloads
+    elastically to 0, and slides back at −μ N beyond that."""
+    contact, u0, mu_n = _pressed_block()
+    f = _slide(contact, u0, [5e-4, 0.0, 0.0, 0.01, -1e-3, -1e-3, -0.01])
+    np.testing.assert_allclose(f, mu_n * np.array([0.5, 0.5, 0.5, 1, 0, -1, -1]), atol=1e-14)
+    rate = PenaltyContact(
+        contact.nodes, contact.tools, contact.k, friction=0.3, friction_law="slip_rate"
+    )
+    assert abs(_slide(rate, u0, [5e-4, 0.0])[1]) < 1e-14  # the rate law lets go at rest
+
+
+def test_stick_slip_history_is_dropped_off_contact():
+    """A node that leaves the tool forgets its elastic slip: back in contact it starts
+    from stick again."""
+    contact, u0, _mu_n = _pressed_block()
+    _slide(contact, u0, [0.01])
+    assert np.abs(contact.e_n).max() == pytest.approx(1e-3)
+    lifted = u0.copy()
+    lifted[2::3] = 1e-3
+    contact.start_step(u0, 0.01)
+    contact.commit(lifted, 0.0)
+    assert np.abs(contact.e_n).max() == 0.0
+
+
+def test_friction_bad_inputs():
+    block = _block(n=1)
+    with pytest.raises(ValueError, match=r"friction_law = 'dry': must be one of"):
+        PenaltyContact(block, [Plane((0, 0, 0))], 1e3, friction=0.3, friction_law="dry")
+    with pytest.raises(ValueError, match=r"stick_length = 0\.0: must be > 0 in"):
+        PenaltyContact(block, [Plane((0, 0, 0))], 1e3, friction=0.3, stick_length=0.0)
+
+
+@pytest.mark.parametrize("law", ["slip_rate", "stick_slip"])
+def test_friction_tangent_matches_finite_differences(law):
+    """On a sphere (the normal turns with the node), the friction tangent is the
+    derivative of its force: with the slip-rate law, ε = v_ε Δt = 1e-3 in and slips that
+    straddle it; with the stick-slip law, a committed elastic slip e_n and a stick length
+    (2e-4 in) that some nodes' trial slips pass (sliding) and some do not (sticking)."""
     block = _block()
-    contact = PenaltyContact(block, [Sphere(1.0, (0.1, 0.1, -1.0))], 1e3, friction=0.4)
+    sphere = Sphere(10.0, (0.1, 0.1, -10.0))  # every node of the block touches it
+    contact = PenaltyContact(
+        block, [sphere], 1e3, friction=0.4, friction_law=law, stick_length=2e-4
+    )
     rng = np.random.default_rng(5)
     u0 = rng.uniform(-1e-3, 1e-3, 3 * len(block.X))
     u0[2::3] = -2e-3
-    contact.start_step(u0, 1.0)  # ε = v_ε Δt = 1e-3 in: the slips below straddle it
+    if law == "stick_slip":
+        contact.start_step(u0 - rng.uniform(-2e-4, 2e-4, u0.size), 1.0)
+        contact.commit(u0, 0.0)
+        assert np.abs(contact.e_n).max() > 0
+    contact.start_step(u0, 1.0)
     u = u0 + rng.uniform(-2e-4, 2e-4, u0.size)
     _f, K = contact.forces(u, 0.0)
+    if law == "stick_slip":  # both regimes are checked, on nodes in contact
+        x = block.positions(u)
+        g, n, _H = sphere.gap(x, 0.0)
+        act = g < 0.0
+        r = np.linalg.norm(contact._trial(0, act, x, n[act])[0], axis=1)
+        assert (r > 2e-4).any() and (r < 2e-4).any()
     h = 1e-8
     for i in range(len(block.X)):
         for c in range(3):
