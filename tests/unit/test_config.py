@@ -694,6 +694,7 @@ def test_drape_defaults_are_the_thesis_hemisphere_case():
     assert c.loading.output_levels == (0.25, 1.0, 2.25, 2.5)  # the thesis' shapes + the end
     assert c.tows.compression_ratio == 0.0  # dry tows go slack in compression
     assert t.friction == 0.0  # free to slide between the plates
+    assert (t.friction_law, t.stick_length) == ("stick_slip", 1e-3)  # when friction is set
 
 
 @pytest.mark.parametrize(
@@ -706,6 +707,8 @@ def test_drape_defaults_are_the_thesis_hemisphere_case():
         ("loading.max_penetration", "0", "loading.max_penetration"),
         ("loading.max_step", "5", "loading.max_step"),
         ("tools.friction", "-0.1", "tools.friction"),
+        ("tools.friction_law", "dry", "tools.friction_law"),
+        ("tools.stick_length", "0", "tools.stick_length"),
         ("tools.punch", "1", "tools.punch"),
     ],
 )
