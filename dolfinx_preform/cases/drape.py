@@ -104,6 +104,19 @@ edge into the opening at 2.44 in, and the flank still wrinkled (indicator 37.6°
 1.03 in apart and 0.045 in high at 2.25 in); free, it fails at 2.439 in, 4.5 % off the
 diagonal mirror (the README has the table).
 
+**Stick-slip friction** (session 9, ``tools.friction_law = "stick_slip"``, the default):
+the slip-rate law has no memory, so a node held below μ N creeps, and its stick stiffness
+μ N / (v_ε Δt) grows as the steps shrink. The friction is now a return mapping with the
+elastic slip (up to ``tools.stick_length`` = 1e-3 in) carried from step to step
+(:class:`~..solver.nodal.PenaltyContact`, :meth:`~..solver.nodal.PenaltyContact.commit`
+after each converged step; in the checkpoints). On the clamped run at cell 1/2 in (to
+1.5 in, max_step 0.1 to 0.0025 in) the force spreads by 2.3 % at 0.25 in and 0.014 % at
+1.0 in (4.2 % and 0.09 % with the slip rate), the force at 0.25 in is 0.0102–0.0105 lbf
+(0.0083–0.0087), and the runs take 136–1666 Newton iterations against 273–4449. To
+2.5 in it needs 1469 Jacobians against 1882. The free cell 1/2 in runs at 0.02 psi
+change branch: slack tows now stay symmetric to 1.4e-6 (3.6 % off before), tows in
+compression end 7.5 % off (symmetric to 1e-14 before).
+
 **Following the symmetric branch.** ``solver.impose_symmetry`` ties every node pair
 the two diagonal mirrors swap, u(g X) = g u(X), by a penalty of the diagonal spring's
 stiffness (:class:`~..solver.nodal.PairPenalty`), so the run keeps the exact symmetries
