@@ -120,18 +120,22 @@ def test_drape_restart_reproduces_the_uninterrupted_history(drape_runs, capsys, 
     assert (stopped / "fields" / "restart-step000004" / "displacement.bp").is_dir()
 
 
-#: The clamped drape to 0.5 in with a Newton limit that rejects attempts: at step 9 a
+#: The clamped drape to 0.5 in with a Newton limit that rejects attempts: at step 6 a
 #: predicted attempt fails, so the velocity predictor rests for 5 steps and is still
-#: resting at the checkpoint of step 10 (measured with the stick-slip friction: 13
-#: steps, 18 attempts, rejected attempts at steps 1, 5, 9, 10 and 12). The run carries
-#: the friction's elastic slips too: restarted without them, it fails (checked).
+#: resting at the checkpoint of step 8 (measured with the stick-slip friction: 17 steps,
+#: 23 attempts, rejected attempts at steps 1, 6, 7, 8 and 9). The run carries the
+#: friction's elastic slips too: restarted without them, it fails (checked). The limit is
+#: 5 iterations because every attempt then ends at least 3 times away from the residual
+#: tolerance (1e-6 and more when rejected): with 6, one attempt at step 12 ended at 1.14e-8
+#: against solver.atol = 1e-8, and the two-rank runs on DOLFINx 0.9, whose residuals
+#: differ from run to run at that level (MUMPS), then took different step paths.
 CLAMPED = [
     "mesh.cell=0.5",
     "medium.bending_stiffness=3.4e-6",
     "tools.friction=0.3",
     "tools.holder_pressure=0.05",
     "tows.compression_ratio=1",
-    "solver.max_iterations=6",
+    "solver.max_iterations=5",
     "loading.max_penetration=0.5",
     "output.checkpoint_every=2",
     "output.fields=false",
@@ -140,19 +144,19 @@ CLAMPED = [
 
 
 def test_drape_restart_while_the_predictor_rests(shared_tmp, capsys, comm):
-    """The predictor's rest count is part of the checkpoint: a run stopped after step 11
-    and restarted from step 10 repeats the uninterrupted history (serially bit for bit)."""
+    """The predictor's rest count is part of the checkpoint: a run stopped after step 9
+    and restarted from step 8 repeats the uninterrupted history (serially bit for bit)."""
     case = load_case("drape", overrides=CLAMPED)
     full, full_dir = run_case(case, shared_tmp / "clamped-full", comm)
     assert full.status == "completed" and full.attempts > full.steps
     stopped = shared_tmp / "clamped-stopped"
     with pytest.raises(Stop):
-        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == 11))
+        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == 9))
     comm.barrier()
-    meta = json.loads((stopped / CHECKPOINT_DIR / "step-000010" / "meta.json").read_text())
+    meta = json.loads((stopped / CHECKPOINT_DIR / "step-000008" / "meta.json").read_text())
     assert meta["predictor_rest"] > 0
     summary = _restart_and_compare(stopped, CLAMPED, full_dir, capsys, comm)
-    assert summary["restarted_from_step"] == 10
+    assert summary["restarted_from_step"] == 8
     assert summary["attempts"] == full.attempts
 
 
