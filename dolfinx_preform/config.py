@@ -942,6 +942,12 @@ class DrapeSolverConfig(SolverConfig):
         "the 180° rotation) by a stiff penalty on every node pair they map onto each other "
         "(a square blank, implicit only): follows the symmetric branch where it bifurcates",
     )
+    symmetry_method: Literal["eliminate", "penalty"] = Field(
+        "eliminate",
+        description="how impose_symmetry holds the symmetries: 'eliminate' solves for the "
+        "symmetric displacements only (u = S ũ, a quarter of the unknowns; exact), "
+        "'penalty' ties the node pairs with a stiff spring on the full system",
+    )
     predictor: Literal["velocity", "none"] = Field(
         "velocity",
         description="initial guess of a load step after the first: 'velocity' moves every "

@@ -54,7 +54,7 @@ from ..materials.tow import TowSection
 from ..materials.transition_medium import TransitionMedium
 from ..mesh import load_preform
 from ..post.measures import corner_jacobians, crossing_sliding
-from ..solver.newton import LINEAR_SOLVERS, NewtonSolver
+from ..solver.newton import LINEAR_SOLVERS, REDUCED_MUMPS, NewtonSolver
 from ..solver.stepping import StepControl
 from ..solver.system import CoupledSystem, Dirichlet
 
@@ -450,11 +450,15 @@ def tow_section(tows) -> TowSection:
     return TowSection(E=tows.E, width=tows.width, thickness=tows.thickness, shape=tows.section)
 
 
-def newton_options(solver) -> dict:
-    """PETSc options of a case's ``solver`` table: the linear solver's set, Newton's
-    iteration limit and tolerances, then the user's ``petsc_options``."""
+def newton_options(solver, reduced: bool = False) -> dict:
+    """PETSc options of a case's ``solver`` table: the linear solver's set (with MUMPS on
+    a ``reduced`` system: :data:`~..solver.newton.REDUCED_MUMPS`), Newton's iteration
+    limit and tolerances, then the user's ``petsc_options``."""
+    linear = LINEAR_SOLVERS[solver.linear_solver]
+    if reduced and solver.linear_solver == "mumps":
+        linear = REDUCED_MUMPS
     return {
-        **LINEAR_SOLVERS[solver.linear_solver],
+        **linear,
         "snes_max_it": solver.max_iterations,
         "snes_rtol": solver.rtol,
         "snes_atol": solver.atol,

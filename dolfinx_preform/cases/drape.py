@@ -117,11 +117,21 @@ after each converged step; in the checkpoints). On the clamped run at cell 1/2 i
 change branch: slack tows now stay symmetric to 1.4e-6 (3.6 % off before), tows in
 compression end 7.5 % off (symmetric to 1e-14 before).
 
-**Following the symmetric branch.** ``solver.impose_symmetry`` ties every node pair
-the two diagonal mirrors swap, u(g X) = g u(X), by a penalty of the diagonal spring's
-stiffness (:class:`~..solver.nodal.PairPenalty`), so the run keeps the exact symmetries
+**Following the symmetric branch.** ``solver.impose_symmetry`` holds every node pair
+the two diagonal mirrors swap to u(g X) = g u(X), so the run keeps the exact symmetries
 where the free one bifurcates; whether that branch is the one a real blank takes is
-then a separate question (the README compares the two).
+then a separate question (the README compares the two). By default
+(``solver.symmetry_method = "eliminate"``) Newton solves for the symmetric displacements
+only, u = S ũ (:class:`~..solver.reduction.Reduction`: a quarter of the unknowns, with
+the centre's in-plane dofs and the diagonal node's u_x = u_y built in), on the
+Jacobian Sᵀ J S, factorised by sequential MUMPS on every rank
+(:data:`~..solver.newton.REDUCED_MUMPS`). ``"penalty"`` ties the pairs instead, with
+the diagonal spring's stiffness (:class:`~..solver.nodal.PairPenalty`) on the full
+system: the same answer (to 1e-13 at cell 1/2 in until the step paths part), but the
+ties couple each node to its images across the blank, and on the thesis mesh a
+Newton iteration costs 285 ms against 98 ms eliminated, serially (181 against 53 ms at
+two ranks; ``benchmarks/symmetry_methods.py``, results in
+``benchmarks/results/symmetry_methods.json``).
 
 Contact is nodal penalty (:mod:`..solver.nodal`); the penalty rule is documented at
 :func:`penalty_stiffness`. Each converged step appends one row to ``history.csv``
@@ -150,6 +160,7 @@ from ..solver.nodal import (
     PenaltyContact,
     PointSpring,
 )
+from ..solver.reduction import Reduction
 from ..solver.stepping import StepControl
 from ..solver.system import CoupledSystem, Dirichlet
 from ..tools import HolderPlate, Sphere
@@ -296,11 +307,16 @@ class Drape:
         mass = case.loading.mass_scale * lumped_mass(sys_).function.x.array
         self.inertia = BackwardEulerInertia(self.nodes, mass)
         self._symmetry()
-        sys_.nodal_terms = [self.contact, self.inertia, self.spring]
+        sys_.nodal_terms = [self.contact, self.inertia]
+        if self.reduction is None:  # the reduction holds both exactly
+            sys_.nodal_terms.append(self.spring)
         if self.tie is not None:
             sys_.nodal_terms.append(self.tie)
         self.newton = NewtonSolver(
-            sys_, newton_options(case.solver), stall_iterations=case.solver.stall_iterations
+            sys_,
+            newton_options(case.solver, reduced=self.reduction is not None),
+            stall_iterations=case.solver.stall_iterations,
+            reduction=self.reduction,
         )
         self._make_measures()
 
@@ -316,10 +332,18 @@ class Drape:
         # u_x = u_y at the diagonal node: k = 1e3 × the tows' EA / h (lbf/in)
         k = 1e3 * self.system.tow.section.EA / h
         self.spring = PointSpring(self.nodes, on_diag, (1.0, -1.0, 0.0), k)
-        self.tie = None
+        self.tie = self.reduction = None
         if self.case.solver.impose_symmetry:
             pairs, maps = self.symmetry_pairs()
-            self.tie = PairPenalty(self.nodes, pairs, maps, k)
+            if self.case.solver.symmetry_method == "penalty":
+                self.tie = PairPenalty(self.nodes, pairs, maps, k)
+            else:  # "eliminate": Newton on the symmetric subspace, with u = 0 in plane
+                # at the centre (the Dirichlet dofs, by global index on every rank)
+                r0 = int(self.nodes.global_nodes[0]) if self.nodes.n_owned else 0
+                zero = np.concatenate(self.comm.allgather(r0 * 3 + dofs.astype(np.int64)))
+                self.reduction = Reduction(
+                    self.comm, self.comm.allgather(self.nodes.n_owned), pairs, maps, zero
+                )
 
     def symmetry_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """The node pairs (a, b) (global indices) with X_a = g X_b for the diagonal

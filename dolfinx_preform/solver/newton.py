@@ -36,7 +36,7 @@ from .. import compat  # noqa: F401
 
 from petsc4py import PETSc  # isort: skip
 
-__all__ = ["DEFAULT_OPTIONS", "LINEAR_SOLVERS", "NewtonResult", "NewtonSolver"]
+__all__ = ["DEFAULT_OPTIONS", "LINEAR_SOLVERS", "REDUCED_MUMPS", "NewtonResult", "NewtonSolver"]
 
 DEFAULT_OPTIONS: dict[str, object] = {
     "snes_type": "newtonls",
@@ -89,6 +89,21 @@ LINEAR_SOLVERS: dict[str, dict[str, object]] = {
     },
 }
 
+#: The MUMPS preset on a reduced system (``reduction``, :mod:`.reduction`): every rank
+#: factorises the whole reduced matrix with sequential MUMPS (PCREDUNDANT). Parallel
+#: MUMPS on the reduced drape at two ranks was not deterministic: two identical runs in
+#: one process (cell 1/2 in, symmetry eliminated) parted at the second factorisation in
+#: the last digits, so restarts would not repeat a run. Redundant, they agree to the bit;
+#: the reduced system has a quarter of the unknowns (about 7000 on the thesis mesh).
+REDUCED_MUMPS: dict[str, object] = {
+    "pc_type": "redundant",
+    "redundant_pc_type": "lu",
+    "redundant_pc_factor_mat_solver_type": "mumps",
+    "redundant_mat_mumps_icntl_7": 7,
+    "redundant_mat_mumps_icntl_14": 400,
+    **{k: None for k in DEFAULT_OPTIONS if k.startswith("redistribute_")},
+}
+
 _counter = itertools.count()
 
 
@@ -119,6 +134,10 @@ class NewtonSolver:
         stall_iterations: N > 0 stops a solve whose residual has not fallen below half
             its best earlier value within the last N iterations (reason ``STALLED``);
             0 (default): PETSc's own convergence test.
+        reduction: a :class:`~.reduction.Reduction` u = S ũ: Newton then solves
+            Sᵀ F(S ũ) = 0 with the Jacobian Sᵀ J S (the system's callbacks assemble F and
+            J on the full vector); :meth:`solve` still takes and returns the full x,
+            projected onto the subspace. None (default): the full system.
     """
 
     def __init__(
@@ -127,6 +146,7 @@ class NewtonSolver:
         options: dict | None = None,
         prefix: str | None = None,
         stall_iterations: int = 0,
+        reduction=None,
     ):
         if int(stall_iterations) != stall_iterations or stall_iterations < 0:
             raise ValueError(f"stall_iterations = {stall_iterations!r}: must be an integer >= 0")
@@ -144,6 +164,10 @@ class NewtonSolver:
             if not opts.hasName(key):  # the command line wins over the defaults
                 opts[key] = v
         self._comm = comm
+        self.reduction = reduction
+        self._Jr: PETSc.Mat | None = None  # Sᵀ J S, made at the first solve
+        self._xfull: PETSc.Vec | None = None
+        self._Ffull: PETSc.Vec | None = None
         self._callback_error: str | None = None
         self._residuals: list[float] = []
         self._stalled = False
@@ -156,8 +180,13 @@ class NewtonSolver:
         system = self.system
         snes = PETSc.SNES().create(self._comm)
         snes.setOptionsPrefix(self.prefix)
-        snes.setFunction(self._guarded(system.residual), system.F.duplicate())
-        snes.setJacobian(self._guarded(system.jacobian), system.J)
+        if self.reduction is None:
+            snes.setFunction(self._guarded(system.residual), system.F.duplicate())
+            snes.setJacobian(self._guarded(system.jacobian), system.J)
+        else:
+            snes.setFunction(self._guarded(self._reduced_residual), self.reduction.create_vector())
+            if self._Jr is not None:
+                snes.setJacobian(self._guarded(self._reduced_jacobian), self._Jr)
         snes.setFromOptions()
         snes.getKSP().setFromOptions()
         snes.setMonitor(lambda _s, _it, norm: self._residuals.append(float(norm)))
@@ -165,8 +194,49 @@ class NewtonSolver:
             snes.setConvergenceTest(self._converged)
         return snes
 
+    # -- the reduced system (u = S ũ) -------------------------------------------------------
+    def _reduced_residual(self, snes, xr, Fr):
+        self.reduction.expand(xr, self._xfull)
+        self.system.residual(snes, self._xfull, self._Ffull)
+        self.reduction.S.multTranspose(self._Ffull, Fr)
+
+    def _reduced_jacobian(self, snes, xr, Jr, Pr):
+        self.reduction.expand(xr, self._xfull)
+        J = self.system.J
+        self.system.jacobian(snes, self._xfull, J, J)
+        J.ptap(self.reduction.S, result=Jr)
+
+    def _start_reduced(self, x: PETSc.Vec):
+        """The full work vectors and, at the first solve, Sᵀ J S's pattern: the PtAP
+        needs an assembled J, so J is assembled once at x (counted with the others)."""
+        if self._xfull is None:
+            self._xfull = x.duplicate()
+            self._Ffull = x.duplicate()
+        if self._Jr is None:
+            J = self.system.J
+            self.system.jacobian(None, x, J, J)
+            self._Jr = J.ptap(self.reduction.S)
+            self.snes.setJacobian(self._guarded(self._reduced_jacobian), self._Jr)
+
     def solve(self, x: PETSc.Vec) -> NewtonResult:
-        """Solve F(x) = 0 from the initial guess x (updated in place)."""
+        """Solve F(x) = 0 from the initial guess x (updated in place). With a reduction,
+        x is first projected onto its subspace."""
+        if self.reduction is not None:
+            return self._solve_reduced(x)
+        return self._solve(x)
+
+    def _solve_reduced(self, x: PETSc.Vec) -> NewtonResult:
+        self._start_reduced(x)
+        red = self.reduction
+        xr = getattr(self, "_xr", None)
+        if xr is None:
+            xr = self._xr = red.create_vector()
+        red.restrict(x, xr)
+        result = self._solve(xr)
+        red.expand(xr, x)
+        return result
+
+    def _solve(self, x: PETSc.Vec) -> NewtonResult:
         self._residuals = []
         self._callback_error = None
         t0 = time.perf_counter()
@@ -258,6 +328,9 @@ class NewtonSolver:
 
     def destroy(self):
         self.snes.destroy()
+        for m in (self._Jr, self._xfull, self._Ffull, getattr(self, "_xr", None)):
+            if m is not None:
+                m.destroy()
         opts = PETSc.Options()
         for k in self.options:
             opts.delValue(f"{self.prefix}{k}")

@@ -269,25 +269,37 @@ def test_holder_pressure_is_checked():
     _case(**{"tools.holder_pressure": "0.9"})
 
 
-def test_imposed_symmetry_leaves_a_symmetric_drape_as_it_is(reduced):
-    """``solver.impose_symmetry`` ties every node pair the diagonal mirrors map onto each
-    other. The reduced drape is symmetric anyway (to 1e-6, above), so tied it is the same
-    run: the same steps and punch forces to 1e-6, and the ties hold to rounding."""
+@pytest.mark.parametrize("method", ["eliminate", "penalty"])
+def test_imposed_symmetry_leaves_a_symmetric_drape_as_it_is(reduced, method):
+    """``solver.impose_symmetry`` holds the diagonal mirrors (hence the 180° rotation)
+    on every node pair they map onto each other: by solving for the symmetric
+    displacements only (``eliminate``, the default) or by a stiff tie (``penalty``). The
+    reduced drape is symmetric anyway (to 1e-6, above), so held either way it is the same
+    run: the same steps and punch forces to 1e-6, and the symmetries hold to rounding.
+    Eliminated, the 867 unknowns of the 17 × 17 nodes become 225: 256 nodes on neither
+    diagonal in orbits of four (3 dofs each), 32 on one diagonal in pairs (2 each: along
+    it and in z), the centre in z only."""
     free = reduced[1]
-    run = Drape(_case(**{"solver.impose_symmetry": "true"}), MPI.COMM_WORLD)
-    tied = run.run()
-    assert tied.status == "completed", tied.reason
-    assert [r["penetration"] for r in tied.history] == [r["penetration"] for r in free.history]
+    case = _case(**{"solver.impose_symmetry": "true", "solver.symmetry_method": method})
+    run = Drape(case, MPI.COMM_WORLD)
+    held = run.run()
+    assert held.status == "completed", held.reason
+    assert [r["penetration"] for r in held.history] == [r["penetration"] for r in free.history]
     np.testing.assert_allclose(
-        [r["punch_force"] for r in tied.history],
+        [r["punch_force"] for r in held.history],
         [r["punch_force"] for r in free.history],
         rtol=1e-6,
     )
     pairs, _maps = run.symmetry_pairs()
     n = run.comm.allreduce(run.nodes.n_owned)
     assert len(pairs) == n + 17  # each mirror: (n + the 17 nodes on it) / 2 pairs, 17²= n
-    viol = np.abs(run.tie.violation(run.system.u.x.array)).max()
-    assert viol < 1e-12 * np.abs(reduced[3]).max()
+    if method == "penalty":
+        assert run.reduction is None
+        viol = np.abs(run.tie.violation(run.system.u.x.array)).max()
+        assert viol < 1e-12 * np.abs(reduced[3]).max()
+    else:
+        assert run.tie is None
+        assert run.reduction.n_reduced == 64 * 3 + 16 * 2 + 1
     errs = run.symmetry_errors()
     assert max(errs[k] for k in ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")) < 1e-12
 
@@ -416,9 +428,11 @@ def test_clamped_drape_with_slack_tows_follows_the_symmetric_branch_when_tied():
     """``pytest -m slow``: the clamped run with slack tows (which bifurcates with the
     slip-rate friction, above) with ``solver.impose_symmetry``: the same physics to
     2.5 in, and the exact symmetries to
-    rounding (measured with the stick-slip friction: 0 to print precision, 292 steps,
-    4065 Newton iterations, against the free run's 292 and 4052; with the slip-rate
-    friction 306 steps and 4097 iterations, the free run 329 and 4398)."""
+    rounding (measured with the stick-slip friction and the symmetry eliminated, the
+    default: 0 to print precision, 281 steps, 2688 Newton iterations; tied by the
+    penalty 292 steps and 4065 iterations, against the free run's 292 and 4052; with the
+    slip-rate friction and the penalty 306 steps and 4097 iterations, the free run 329
+    and 4398)."""
     run, out = _clamped(0.0, "solver.impose_symmetry=true")
     _assert_clamped_drape_is_physical(run, out)
     errs = run.symmetry_errors()
