@@ -415,17 +415,35 @@ def _fill_missing(saved: dict, defaults: dict) -> None:
             _fill_missing(saved[k], v)
 
 
+def _legacy(saved: dict) -> dict:
+    """The values of keys whose default changed what a run does when they came in: a
+    checkpoint written before them ran as these say. The drape's ``tools.friction_law``
+    (friction was the slip-rate law before "stick_slip", session 9) and
+    ``solver.symmetry_method`` (the symmetry was a penalty tie before "eliminate",
+    session 10), where they made a difference."""
+    if saved.get("case") != "drape":
+        return {}
+    out: dict = {}
+    if saved.get("tools", {}).get("friction", 0.0) > 0.0:
+        out["tools"] = {"friction_law": "slip_rate"}
+    if saved.get("solver", {}).get("impose_symmetry") is True:
+        out["solver"] = {"symmetry_method": "penalty"}
+    return out
+
+
 def check_same_case(meta: dict, case_dict: dict) -> None:
     """InputError naming the first field where the case differs from the checkpointed one.
 
     ``output.checkpoint_every`` may differ (how often to checkpoint from now on). A key
     the checkpointed run did not have yet (written by an older version) counts as its
-    default: a new key's default keeps the old behaviour.
+    default, which keeps the old behaviour, except where the new default changed it
+    (:func:`_legacy`): there it counts as what the run did.
     """
     from .config import case_to_dict, load_case
 
     saved = json.loads(json.dumps(meta["case"]))
     now = json.loads(json.dumps(case_dict))
+    _fill_missing(saved, _legacy(saved))
     _fill_missing(saved, json.loads(json.dumps(case_to_dict(load_case(now["case"])))))
     for d in (saved, now):
         d.get("output", {}).pop("checkpoint_every", None)

@@ -163,8 +163,10 @@ def test_drape_restart_while_the_predictor_rests(shared_tmp, capsys, comm):
 def test_an_older_checkpoint_without_elastic_slips_is_refused(shared_tmp, capsys, comm):
     """With friction, ``tools.friction_law = "stick_slip"`` (the default) carries each
     node's elastic slip in the checkpoint. A checkpoint written before that law existed
-    (no ``friction_law`` in its case, which therefore counts as the default, and no
-    slips) cannot go on with it: one line naming the field, exit 2, nothing touched."""
+    (no ``friction_law`` in its case, which therefore counts as the slip-rate law it ran
+    with, and no slips) cannot go on with the default: one line naming the field, exit
+    2, nothing touched. (Restarted with ``tools.friction_law=slip_rate`` it is the same
+    case: ``tests/unit/test_checkpoint.py``.)"""
     sets = [*CLAMPED[:5], "loading.max_penetration=0.2", *CLAMPED[-3:]]
     case = load_case("drape", overrides=[*sets, "tools.friction_law=slip_rate"])
     stopped = shared_tmp / "older-checkpoint"
@@ -183,7 +185,7 @@ def test_an_older_checkpoint_without_elastic_slips_is_refused(shared_tmp, capsys
     argv = ["run", "drape", "--out", str(stopped), *_args(sets), "--restart"]
     line = one_line_exit_2(argv, capsys, comm, "tools.friction_law")
     if comm.rank == 0:
-        assert "holds no elastic slips" in line and "slip_rate" in line
+        assert '"stick_slip" differs from the checkpointed run\'s "slip_rate"' in line
     comm.barrier()
     assert files(stopped) == before
 
@@ -343,3 +345,42 @@ def test_explicit_restart_reproduces_the_uninterrupted_history(shared_tmp, capsy
                 b = np.array([r[col] for r in out.history])
                 np.testing.assert_allclose(b, a, rtol=1e-8, atol=1e-15, err_msg=col)
         comm.barrier()
+
+
+#: The clamped drape with the symmetry eliminated (``solver.symmetry_method``, the
+#: default with ``impose_symmetry``): 12 steps to 0.8 in (measured), checkpoints every 3.
+SYMMETRIC = [
+    *CLAMPED[:5],
+    "solver.stall_iterations=4",
+    "solver.impose_symmetry=true",
+    "loading.max_penetration=0.8",
+    "output.checkpoint_every=3",
+    *CLAMPED[-2:],
+]
+
+
+def test_drape_restart_with_the_symmetry_eliminated_is_bit_for_bit(shared_tmp, capsys, comm):
+    """On the reduced system u = S ũ every rank factorises with sequential MUMPS
+    (``REDUCED_MUMPS``), so the run is deterministic at any rank count: stopped after
+    step 8 and restarted from its checkpoint of step 6, it repeats the uninterrupted
+    history bit for bit, serially and at two ranks (parallel MUMPS on the reduced matrix
+    parted two identical two-rank runs in the last digits: measured)."""
+    case = load_case("drape", overrides=SYMMETRIC)
+    full, full_dir = run_case(case, shared_tmp / "sym-full", comm)
+    assert full.status == "completed"
+    stopped = shared_tmp / "sym-stopped"
+    with pytest.raises(Stop):
+        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == 8))
+    comm.barrier()
+    rc = main(["run", "drape", "--out", str(stopped), *_args(SYMMETRIC), "--restart", "--quiet"])
+    capsys.readouterr()
+    assert rc == 0
+    comm.barrier()
+    a, b = read_history(full_dir / "history.csv"), read_history(stopped / "history.csv")
+    assert list(a) == list(b) and len(a["step"]) == len(b["step"]) == full.steps
+    for col in a:
+        if col != "wall_time":
+            np.testing.assert_array_equal(np.asarray(b[col]), np.asarray(a[col]), err_msg=col)
+    summary = json.loads((stopped / "summary.json").read_text())
+    assert summary["restarted_from_step"] == 6
+    assert summary["symmetry_errors"]["diagonal_mirror"] < 1e-14

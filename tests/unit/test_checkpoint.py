@@ -149,3 +149,26 @@ def test_a_key_the_checkpointed_run_did_not_have_counts_as_its_default():
         with pytest.raises(InputError) as info:
             check_same_case(saved, case_to_dict(load_case("drape", overrides=[change])))
         assert info.value.field == field
+
+
+def test_a_key_whose_default_changed_the_run_counts_as_what_the_run_did():
+    """``tools.friction_law`` and ``solver.symmetry_method`` came in with new defaults
+    ("stick_slip", "eliminate") that change the run where the friction is on or the
+    symmetry imposed. A checkpoint written before them ran with the slip-rate law and the
+    penalty tie: it goes on with those and is refused with the new defaults, naming the
+    field; where they make no difference (frictionless, symmetry free) the defaults
+    pass."""
+    sets = ["tools.friction=0.3", "solver.impose_symmetry=true"]
+    saved = {"case": case_to_dict(load_case("drape", overrides=sets))}
+    del saved["case"]["tools"]["friction_law"]
+    del saved["case"]["solver"]["symmetry_method"]
+    old = ["tools.friction_law=slip_rate", "solver.symmetry_method=penalty"]
+    check_same_case(saved, case_to_dict(load_case("drape", overrides=[*sets, *old])))
+    for keep, field in [(old[1], "tools.friction_law"), (old[0], "solver.symmetry_method")]:
+        with pytest.raises(InputError) as info:
+            check_same_case(saved, case_to_dict(load_case("drape", overrides=[*sets, keep])))
+        assert info.value.field == field
+    plain = {"case": case_to_dict(load_case("drape"))}
+    del plain["case"]["tools"]["friction_law"]
+    del plain["case"]["solver"]["symmetry_method"]
+    check_same_case(plain, case_to_dict(load_case("drape")))
