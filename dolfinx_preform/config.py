@@ -938,9 +938,10 @@ class DrapeSolverConfig(SolverConfig):
     )
     impose_symmetry: bool = _flag(
         False,
-        "tie the blank to the checkerboard's symmetries (the two diagonal mirrors, hence "
-        "the 180° rotation) by a stiff penalty on every node pair they map onto each other "
-        "(a square blank, implicit only): follows the symmetric branch where it bifurcates",
+        "hold the blank to the checkerboard's symmetries (the two diagonal mirrors, hence "
+        "the 180° rotation) on every node pair they map onto each other, as "
+        "symmetry_method says (a square blank, implicit only): follows the symmetric "
+        "branch where it bifurcates",
     )
     symmetry_method: Literal["eliminate", "penalty"] = Field(
         "eliminate",

@@ -166,6 +166,7 @@ class NewtonSolver:
         self._comm = comm
         self.reduction = reduction
         self._Jr: PETSc.Mat | None = None  # Sᵀ J S, made at the first solve
+        self._xr: PETSc.Vec | None = None  # ũ, and the full work vectors
         self._xfull: PETSc.Vec | None = None
         self._Ffull: PETSc.Vec | None = None
         self._callback_error: str | None = None
@@ -210,6 +211,7 @@ class NewtonSolver:
         """The full work vectors and, at the first solve, Sᵀ J S's pattern: the PtAP
         needs an assembled J, so J is assembled once at x (counted with the others)."""
         if self._xfull is None:
+            self._xr = self.reduction.create_vector()
             self._xfull = x.duplicate()
             self._Ffull = x.duplicate()
         if self._Jr is None:
@@ -227,13 +229,9 @@ class NewtonSolver:
 
     def _solve_reduced(self, x: PETSc.Vec) -> NewtonResult:
         self._start_reduced(x)
-        red = self.reduction
-        xr = getattr(self, "_xr", None)
-        if xr is None:
-            xr = self._xr = red.create_vector()
-        red.restrict(x, xr)
-        result = self._solve(xr)
-        red.expand(xr, x)
+        self.reduction.restrict(x, self._xr)
+        result = self._solve(self._xr)
+        self.reduction.expand(self._xr, x)
         return result
 
     def _solve(self, x: PETSc.Vec) -> NewtonResult:
@@ -328,7 +326,7 @@ class NewtonSolver:
 
     def destroy(self):
         self.snes.destroy()
-        for m in (self._Jr, self._xfull, self._Ffull, getattr(self, "_xr", None)):
+        for m in (self._Jr, self._xr, self._xfull, self._Ffull):
             if m is not None:
                 m.destroy()
         opts = PETSc.Options()
