@@ -1053,11 +1053,17 @@ class DrapeCase(_Model):
                 f"{0.5 * k * self.tows.thickness:.4g}) psi (k = {k:.4g} psi/in, the "
                 "contact penalty: the plates would sink half a tow into the blank)",
             )
-        if self.solver.method == "explicit" and self.tools.friction > 0:
+        if (
+            self.solver.method == "explicit"
+            and self.tools.friction > 0
+            and self.tools.friction_law != "stick_slip"
+        ):
             raise InputError(
-                "tools.friction",
-                f"{_show(self.tools.friction)}: the explicit drape is frictionless (the "
-                "regularised friction acts on a load step's slip): must be 0",
+                "tools.friction_law",
+                f"{self.tools.friction_law!r}: the explicit drape's friction is the return "
+                "mapping (the slip-rate law regularises over a load step's time, which a "
+                "time step of ~1e-6 s is not): must be 'stick_slip' with solver.method = "
+                "explicit and tools.friction > 0",
             )
         if self.solver.impose_symmetry and self.solver.method == "explicit":
             raise InputError(

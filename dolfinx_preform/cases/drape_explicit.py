@@ -22,9 +22,13 @@ constraints, measures) and changes only the time integration:
   masses in x and y (lumped: yes), so the constraint force does no work.
 * **Stable step**: ``explicit.safety`` times the smallest of the tows' and the membrane's
   element steps (:func:`~..solver.explicit.stable_time_step`, with the mass scale) and
-  the contact's nodal step 2 √(m_i / (k a_i)), and with ``medium.bending_stiffness`` the
-  hinges' flexural step (:func:`_bending_step`, at the flat start); the membrane's is
-  re-evaluated at every check (compressed quads stiffen) and lowered if shorter.
+  the contact's nodal step 2 √(m_i / (k_i a_i)) (:func:`_contact_step`: k_i counts the
+  tools a node touches, two where the holder presses the blank from both sides, and the
+  friction's stick), and with ``medium.bending_stiffness`` the hinges' flexural step
+  (:func:`_bending_step`, at the flat start); the membrane's and the contact's are
+  re-evaluated at every check (compressed quads stiffen, the penetration grows) and the
+  step lowered if they are shorter. A kinetic energy above :data:`KINETIC_BOUND` times
+  the punch work stops the run as unstable (``failed``).
 * **Energies** (lbf·in): punch work W = ∫ F dd (F the punch force, trapezoid over the
   time steps), kinetic K = ½ vᵀ M v, damping D, internal U = elastic + penalty energy
   = W_f + W with W_f the work of f + f_c (the integrator's); the energy balance
@@ -44,8 +48,13 @@ is committed there) non-finite values stop the run (``failed``) and so does a qu
 non-convex (``failed``: a state with a non-convex quad is not a result, as in the
 implicit run); the rows so far are kept.
 
-Friction is refused (``tools.friction`` must be 0): the regularised Coulomb law acts on a
-load step's slip, which has no counterpart in a time step of ~1e-6 s.
+**Friction** (``tools.friction`` > 0) is the implicit run's stick-slip return mapping
+(``tools.friction_law = "stick_slip"``; the slip-rate law, regularised over a load step's
+time, is refused): the elastic slips are committed with the medium every
+``explicit.commit_every`` time steps (:class:`_Integrator`), and the contact's stable
+step includes the stick stiffness μ N / s_e at twice the current deepest penetration
+(:func:`_contact_step`, re-evaluated at every check). The work the friction dissipates
+is part of the integrator's work of f + f_c, so it is booked in the internal energy U.
 
 A restart checkpoint is written every ``output.checkpoint_every`` history rows, and
 ``--restart`` goes on from the newest one (:mod:`.drape_explicit_restart`).
@@ -70,6 +79,7 @@ from ..solver.explicit import (
     CentralDifference,
     Densities,
     Energies,
+    ExplicitError,
     LumpedMass,
     SelectiveMass,
     lumped_mass,
@@ -84,6 +94,7 @@ __all__ = [
     "RATIO_START",
     "ExplicitDrape",
     "ExplicitDrapeOutcome",
+    "combined_step",
     "scaled_lumped_mass",
 ]
 
@@ -111,6 +122,12 @@ DRAPE_ENERGY_COLUMNS = [
     "kinetic_share",  # K / punch work (the implicit run's measure)
 ]
 
+#: A run stops as unstable once its kinetic energy exceeds this many times the punch
+#: work: the blank starts at rest and the holder plates do no work, so K ≤ W but for the
+#: O((ω dt)²) ripple of the integer-time ½ vᵀ M v. Measured: a run whose stable step
+#: missed the holder's double contact had K = 47 W at 0.0123 in (K = W at 0.01 in).
+KINETIC_BOUND = 1.5
+
 #: The quasi-static ratio is checked after this fraction of the punch travel (before it
 #: the internal energy is nearly zero and the ratio means nothing).
 RATIO_START = 0.1
@@ -132,16 +149,32 @@ def scaled_lumped_mass(system, scale: float, densities: Densities | None = None)
 
 class _Integrator(CentralDifference):
     """Central differences with the punch at d(t) = v t: the system's load (the tools'
-    position) follows the time, set before every force evaluation."""
+    position) follows the time, set before every force evaluation.
 
-    def __init__(self, system, mass, speed: float, **kw):
+    With ``contact`` carrying friction history (:attr:`~..solver.nodal.PenaltyContact.
+    has_history`, the stick-slip return mapping), its elastic slips are committed with the
+    medium's history, every ``commit_every`` steps, at the state just reached, and the
+    next trial slip is measured from there: a return mapping over ``commit_every`` time
+    steps, as the implicit run's is over a load step. The force at the committed state is
+    the same before and after the commit (e = e_tr min(1, s_e/|e_tr|) gives the same
+    μ N e_tr / max(|e_tr|, s_e)), so the force the next step starts from stays valid."""
+
+    def __init__(self, system, mass, speed: float, contact=None, **kw):
         self._system_ref = system
         self.speed = float(speed)
+        self.contact = contact if contact is not None and contact.has_history else None
         super().__init__(system, mass, lambda t: (self.speed * t, self.speed, 0.0), **kw)
 
     def _prescribed(self, t):
         self._system_ref._load = self.speed * t
         return super()._prescribed(t)
+
+    def step(self, dt: float):
+        super().step(dt)
+        if self.contact is not None and self.steps % self.commit_every == 0:
+            u = self.x.array_r
+            self.contact.commit(u, self._system_ref._load)
+            self.contact.start_step(u, dt)
 
 
 class _DiagonalConstraint:
@@ -166,6 +199,8 @@ class _DiagonalConstraint:
     def _setup(self):
         self.g = self.op.accel(-self.c, 0.0)  # M⁻¹ c (prescribed rows: 0)
         self.cg = self.comm.allreduce(float(self.c[self._sel] @ self.g[self._sel]))
+        if not math.isfinite(self.cg):  # a refresh of the selective mass at a blown-up state
+            raise ExplicitError("the mass matrix is not finite: the state is not")
         if not self.cg > 0.0:
             raise RuntimeError("the diagonal constraint's dof has no mass")
 
@@ -243,16 +278,46 @@ def _bending_step(drape: Drape, mass: LumpedMass, safety: float) -> float:
     return safety * 2.0 / math.sqrt(w2max) if w2max > 0 else math.inf
 
 
-def _contact_step(drape: Drape, mass: LumpedMass, safety: float) -> float:
-    """safety · 2 √(m_i / (k a_i)), smallest over the owned nodes (s; collective): the
-    nodal penalty's own oscillator (curvature terms of the tools left out)."""
+def combined_step(*steps: float) -> float:
+    """The stable step of stiffnesses acting together, from each one's own step (s):
+    1 / √(Σ 1 / dt_k²). The largest eigenvalue of M⁻¹ (K₁ + K₂) is at most the sum of
+    theirs (Weyl, K_k positive semi-definite), and ω_k = 2 safety / dt_k. Taking the
+    smallest step alone instead let a drape at cell 1/2 in, its contact and selective
+    tow steps both 3.1e-6 s, grow unstable from 0.24 in of travel (measured: kinetic
+    energy 7000 times the punch work at 0.39 in; stable with a step 0.56 times as long)."""
+    inv = sum(1.0 / dt**2 for dt in steps if math.isfinite(dt))
+    return 1.0 / math.sqrt(inv) if inv > 0.0 else math.inf
+
+
+def _contact_step(drape: Drape, mass: LumpedMass, safety: float, u=None) -> float:
+    """safety · 2 √(m_i / (k_i a_i)), smallest over the owned nodes (s; collective): the
+    nodal penalty's own oscillator (curvature terms of the tools left out).
+
+    k_i = k · max(1, c) · (1 + μ (1 + g / s_e)) bounds the norm of the node's contact
+    tangent at the state ``u`` (the local dof array; None: the blank at rest), with c
+    the largest number of tools a node touches there (a blank pressed between the
+    holder plates touches both: 2 k a) and, with friction μ, the stick μ N / s_e =
+    μ k a g / s_e (s_e ``tools.stick_length``, g twice the deepest penetration, so that
+    it may double before the next check) and the coupling μ k a t nᵀ (|t| ≤ 1) of the
+    normal force's growth."""
     n = drape.nodes.n_owned
     m = mass.function.x.array[: 3 * n : 3]
-    ka = drape.penalty * drape.nodes.area
+    c = drape.contact
+    x = drape.nodes.positions(np.zeros(3 * n) if u is None else u)
+    load = drape.system._load
+    gaps = np.array([tool.gap(x, load)[0] for tool in c.tools]).reshape(len(c.tools), n)
+    local = np.array([(gaps < 0.0).sum(axis=0).max(initial=0), -gaps.min(initial=0.0)], dtype=float)
+    both = np.zeros(2)
+    drape.comm.Allreduce(local, both, op=MPI.MAX)
+    count, deepest = both
+    factor = max(1.0, count)
+    if c.mu > 0.0:
+        factor *= 1.0 + c.mu * (1.0 + 2.0 * deepest / c.s_e)
+    ka = factor * drape.penalty * drape.nodes.area
     with np.errstate(divide="ignore"):
         dt = np.where(ka > 0, 2.0 * np.sqrt(m / np.where(ka > 0, ka, 1.0)), np.inf)
-    local = float(dt.min()) if dt.size else math.inf
-    return safety * drape.comm.allreduce(local, op=MPI.MIN)
+    local_dt = float(dt.min()) if dt.size else math.inf
+    return safety * drape.comm.allreduce(local_dt, op=MPI.MIN)
 
 
 class ExplicitDrape:
@@ -267,10 +332,11 @@ class ExplicitDrape:
     """
 
     def __init__(self, case, comm: MPI.Comm = MPI.COMM_WORLD):
-        if case.tools.friction > 0:
+        if case.tools.friction > 0 and case.tools.friction_law != "stick_slip":
             raise InputError(
-                "tools.friction",
-                f"{case.tools.friction:g}: the explicit drape is frictionless: must be 0",
+                "tools.friction_law",
+                f"{case.tools.friction_law!r}: the explicit drape's friction is the "
+                "return mapping: must be 'stick_slip'",
             )
         x = case.explicit
         self.case = case
@@ -294,15 +360,14 @@ class ExplicitDrape:
             self.mass = SelectiveMass(self.system, self.lumped, target, safety=x.safety)
         self.target_step = target
         self.elements = stable_time_step(self.system, self.mass, safety=x.safety)
-        self.dt = min(
-            self.elements.dt, self.contact_dt, self.bending_dt, *([target] if target else [])
-        )
+        self.dt = self._together(self.elements, self.contact_dt)
         self.integrator = _Integrator(
             self.system,
             self.mass,
             case.loading.punch_speed,
             damping=x.damping,
             commit_every=x.commit_every,
+            contact=d.contact,
         )
         sel = d.spring.sel
         pairs = np.stack([3 * sel, 3 * sel + 1], axis=1).astype(np.int64).reshape(-1, 2)
@@ -339,10 +404,20 @@ class ExplicitDrape:
         return float((d.penalty * d.nodes.area * pen * n[:, 2]).sum())
 
     def current_step(self) -> float:
-        """The nominal step, lowered if the membrane's step at the current state is
-        shorter (collective)."""
+        """The nominal step, lowered if the membrane's or the contact's step at the
+        current state (:func:`_contact_step`: the tools a node touches, the friction's
+        stick at the current penetration) is shorter (collective)."""
         now = stable_time_step(self.system, self.mass, safety=self.settings.safety, current=True)
-        return min(self.dt, now.dt)
+        contact = _contact_step(
+            self.drape, self.lumped, self.settings.safety, self.integrator.x.array_r
+        )
+        return min(self.dt, self._together(now, contact))
+
+    def _together(self, elements, contact: float) -> float:
+        """The step of the tows, the membrane, the contact and the bending acting
+        together (:func:`combined_step`; the tows' with the selective mass if any)."""
+        e = elements
+        return combined_step(e.safety * e.tow, e.safety * e.membrane, contact, self.bending_dt)
 
     def _energies(self, work: float) -> dict[str, float]:
         e: Energies = self.integrator.energies()
@@ -404,7 +479,12 @@ class ExplicitDrape:
             remaining = t_out - integ.t
             landing = remaining <= dt * (1.0 + 1e-9)
             h = remaining if landing else dt
-            integ.step(h)
+            try:
+                integ.step(h)
+            except ExplicitError as exc:
+                status = "failed"
+                reason = f"{exc} at t = {integ.t:.6g} s (step {integ.steps})"
+                break
             if landing:
                 integ.t = t_out
                 self.system._load = v * t_out
@@ -440,6 +520,14 @@ class ExplicitDrape:
                 reason = (
                     f"a quad turned non-convex (corner area ratio {min_cj:.3g}) at "
                     f"penetration {pen:.5g} in"
+                )
+                break
+            if e["kinetic"] > KINETIC_BOUND * max(e["punch_work"], 0.0) and e["kinetic"] > 0.0:
+                status = "failed"
+                reason = (
+                    f"unstable: kinetic energy {e['kinetic']:.3g} lbf·in above the punch work "
+                    f"{e['punch_work']:.3g} lbf·in at penetration {pen:.5g} in (only the "
+                    "integration can make it: lower explicit.safety)"
                 )
                 break
             if (

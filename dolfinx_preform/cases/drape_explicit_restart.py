@@ -17,11 +17,17 @@ restart it:
   the partition changes) and every history row; on rank 0 (``*.pkl``) the rows of
   ``energy.csv`` so far and the frames of the pictures.
 
+* with friction (the stick-slip return mapping): the tools' committed elastic slips
+  (:attr:`~..solver.nodal.PenaltyContact.e_n`, in, per node and tool,
+  ``contact.elastic_slip``, as the implicit drape's checkpoint) and the positions they
+  were committed at (``contact.reference``, in), from which the next trial slip is
+  measured (a row need not fall on a commit).
+
 Nothing else carries over a time step: the punch position is v t (set from the restored
 time), the punch force of the work's trapezoid is recomputed from the restored state
-(the same numbers), the penalty contact is frictionless (its friction reference ``x_n``
-is unused; its force cache is keyed by the state), the symmetry constraint and the
-mass are rebuilt from the mesh (the selective mass from its checkpointed direction).
+(the same numbers), the contact's force cache is keyed by the state, the symmetry
+constraint and the mass are rebuilt from the mesh (the selective mass from its
+checkpointed direction).
 Units: in, lbf, s, psi, lbf·in.
 """
 
@@ -34,9 +40,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..checkpoint import CHECKPOINT_DIR, read_pickle, write_checkpoint
+from ..checkpoint import CHECKPOINT_DIR, read_arrays, read_pickle, write_checkpoint
 from ..exceptions import InputError
-from .explicit_restart import integrator_arrays, restore_integrator
+from .drape_restart import CONTACT_SLIP, _per_node
+from .explicit_restart import _keys, integrator_arrays, restore_integrator
 
 __all__ = [
     "RUN_KIND",
@@ -46,6 +53,9 @@ __all__ = [
 ]
 
 RUN_KIND = "explicit-drape"
+
+#: Checkpoint array of the positions (in) the friction's elastic slips were committed at.
+CONTACT_REFERENCE = "contact.reference"
 
 #: history columns that are inf, not nan, when written as json null (K / U with U <= 0)
 _INF_COLUMNS = ("kinetic_ratio",)
@@ -89,6 +99,10 @@ class ExplicitDrapeCheckpointer:
         if self.every <= 0 or state.k_out % self.every:
             return False
         keys, arrays, meta = integrator_arrays(xrun.integrator)
+        contact = xrun.drape.contact
+        if contact.has_history:  # the friction's elastic slips and their reference
+            arrays[CONTACT_SLIP] = ("node", _per_node(contact.e_n))
+            arrays[CONTACT_REFERENCE] = ("node", contact.x_n.copy())
         meta.update(
             {
                 "run": RUN_KIND,
@@ -134,6 +148,21 @@ def restore_explicit_drape(xrun, checkpoint: Path, meta: dict) -> ExplicitDrapeL
     integ = xrun.integrator
     comm = xrun.comm
     same = restore_integrator(integ, checkpoint, meta)
+    contact = xrun.drape.contact
+    if contact.has_history:
+        arrays, _same = read_arrays(checkpoint, meta, comm, _keys(integ))
+        if CONTACT_SLIP not in arrays or CONTACT_REFERENCE not in arrays:
+            raise InputError(
+                "tools.friction",
+                f"{checkpoint} holds no elastic slips (a frictionless run's): must be the "
+                "checkpointed run's",
+            )
+        e = contact.e_n
+        contact.e_n = (
+            arrays[CONTACT_SLIP].reshape(e.shape[1], e.shape[0], 3).transpose(1, 0, 2).copy()
+        )
+        contact.x_n = arrays[CONTACT_REFERENCE].reshape(-1, 3).copy()
+        contact._cache = None
     xrun.system._load = integ.speed * integ.t  # the punch at d = v t, as at the row
     work = np.asarray(meta["work_local"], dtype=float)
     if same:

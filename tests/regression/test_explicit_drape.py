@@ -172,12 +172,74 @@ def test_explicit_drape_can_enforce_the_quasi_static_check(shared_tmp):
     assert summary["status"] == "failed" and "not quasi-static" in summary["reason"]
 
 
-def test_explicit_drape_refuses_friction(shared_tmp):
+def test_explicit_drape_refuses_the_slip_rate_friction(shared_tmp, capsys):
+    """The explicit drape's friction is the stick-slip return mapping; the slip-rate law
+    (regularised over a load step's time) is refused in one line naming the key."""
     out = shared_tmp / "drape-explicit-friction"
-    friction = ["--set", "tools.friction=0.2"]
+    friction = ["--set", "tools.friction=0.2", "--set", "tools.friction_law=slip_rate"]
     rc = main(["run", "drape", "--solver", "explicit", "--out", str(out), "--quiet", *friction])
+    err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
+    if MPI.COMM_WORLD.rank == 0:
+        assert len(err) == 1 and "tools.friction_law" in err[0] and "stick_slip" in err[0]
     assert not out.exists()
+
+
+def test_explicit_drape_contact_step_counts_both_plates_and_the_stick():
+    """The contact's stable step 2 √(m / (k_i a)) (``_contact_step``): a blank pressed
+    between the holder plates touches both (k_i = 2 k: the step falls by √2), and
+    friction μ adds its stick μ k a g / s_e at twice the deepest penetration g = p / k
+    and the normal force's coupling μ k a (k_i = 2 k (1 + μ (1 + 2 g / s_e))). The run's
+    step takes the tows', the membrane's, the contact's and the bending's together:
+    1 / √(Σ 1 / dt²), so it is shorter than each."""
+    import math
+
+    from dolfinx_preform.cases.drape_explicit import combined_step
+
+    sets = {**SHORT, "loading.mass_scale": "0.01", "explicit.mass": "selective"}
+    free = ExplicitDrape(_case(sets), MPI.COMM_WORLD)
+    pressed = ExplicitDrape(_case(sets, **{"tools.holder_pressure": "0.05"}), MPI.COMM_WORLD)
+    mu, p = 0.3, 0.05
+    rough = ExplicitDrape(
+        _case(sets, **{"tools.holder_pressure": str(p), "tools.friction": str(mu)}),
+        MPI.COMM_WORLD,
+    )
+    assert pressed.contact_dt == pytest.approx(free.contact_dt / math.sqrt(2.0), rel=1e-12)
+    c = rough.drape.contact
+    factor = 2.0 * (1.0 + mu * (1.0 + 2.0 * (p / c.k) / c.s_e))
+    assert rough.contact_dt == pytest.approx(free.contact_dt / math.sqrt(factor), rel=1e-9)
+    for run in (free, pressed, rough):
+        e = run.elements
+        steps = (e.safety * e.tow, e.safety * e.membrane, run.contact_dt, run.bending_dt)
+        assert run.dt == pytest.approx(combined_step(*steps), rel=1e-12)
+        assert run.dt < min(steps)
+
+
+def test_an_unstable_explicit_drape_stops_and_keeps_its_rows(shared_tmp, monkeypatch):
+    """A kinetic energy above KINETIC_BOUND times the punch work can only come from the
+    integration (the blank starts at rest, the plates do no work): the run stops as
+    ``failed`` with "unstable", and keeps the rows it wrote. Forced here by a step 1.15
+    times the stable one, 1.03 times the taut tows' critical step (measured: stopped at
+    the second check, step 100, with K = 0.415 lbf·in against W = 8.7e-7 lbf·in; at
+    2.5 times the values overflow before the first check, "non-finite values")."""
+    from dolfinx_preform.cases import drape_explicit
+
+    real = drape_explicit.combined_step
+    monkeypatch.setattr(drape_explicit, "combined_step", lambda *s: 1.15 * real(*s))
+    out = shared_tmp / "drape-explicit-unstable"
+    sets = {
+        **SHORT,
+        "tows.compression_ratio": "1",  # EA at any strain (slack tows have none at rest)
+        "loading.max_penetration": "0.02",
+        "explicit.row_interval": "0.0001",
+    }
+    argv = [a for k, v in sets.items() for a in ("--set", f"{k}={v}")]
+    rc = main(["run", "drape", "--solver", "explicit", "--out", str(out), "--quiet", *argv])
+    assert rc == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "unstable" in summary["reason"]
+    hist = read_history(out / "history.csv")
+    assert 0 < len(hist["step"]) and hist["penetration"][-1] < 0.02
 
 
 def test_explicit_drape_bending_step_bounds_the_flexural_frequency():

@@ -1,7 +1,7 @@
 """``preform run drape --solver explicit --restart``: a stopped explicit drape goes on
 from its last checkpoint to the uninterrupted run's history (issue 7 §2).
 
-Two reduced drapes (cell 1/2 in, 256 + 256 elements, at the case's own mass and punch
+Three reduced drapes (cell 1/2 in, 256 + 256 elements, at the case's own mass and punch
 speed, 10 history rows, a checkpoint every 2 rows, stopped by an exception from
 ``on_step`` at row 3, so that row 3 is past the checkpoint and is computed again):
 
@@ -10,7 +10,11 @@ speed, 10 history rows, a checkpoint every 2 rows, stopped by an exception from
   a punch force, measured), so the restart at row 2 goes on in contact;
 * ``selective``: the selective tow mass, the punch to 0.01 in, a row every 0.001 in (320
   steps of 3.13e-5 s); the restarted mass is re-assembled from the checkpointed
-  direction (refreshed at steps 20 and 60 before the checkpoint at step 64).
+  direction (refreshed at steps 20 and 60 before the checkpoint at step 64);
+* ``friction``: the selective variant with the holder pressed on at 0.05 psi and
+  friction 0.3 (stick-slip): the checkpoint at row 2 holds elastic slips of up to
+  5.5e-6 in (measured; the test asserts > 1e-6) and the positions they were committed
+  at. Leaving either out of the restore fails the bit-for-bit comparison (checked).
 
 Measured: the restarted histories and energy traces equal the uninterrupted ones bit for
 bit, serially and under ``mpiexec -n 2`` (no linear solve that depends on the partition
@@ -57,6 +61,14 @@ BASE = [
 ]
 VARIANTS = {
     "lumped": {"travel": 0.001, "row": 0.0001, "sets": []},
+    # the stick-slip friction: the holder pressed on at 0.05 psi, μ 0.3 (the elastic slips
+    # and the positions they were committed at are in the checkpoint; rows fall between
+    # the commits, every 10 steps)
+    "friction": {
+        "travel": 0.01,
+        "row": 0.001,
+        "sets": ["explicit.mass=selective", "tools.friction=0.3", "tools.holder_pressure=0.05"],
+    },
     "selective": {"travel": 0.01, "row": 0.001, "sets": ["explicit.mass=selective"]},
 }
 
@@ -120,6 +132,11 @@ def test_explicit_drape_restart_reproduces_the_uninterrupted_history(runs, capsy
     assert full.status == "completed" and len(full.history) == 10
     if name == "lumped":  # the restart goes on in contact (see the module docstring)
         assert all(r["punch_force"] > 0 for r in full.history[:3])
+    if name == "friction" and comm.rank == 0:  # the plates hold the blank by elastic slips
+        ck = next((stopped / CHECKPOINT_DIR).iterdir())
+        with np.load(ck / "rank-00000.npz") as data:
+            slips = [data[k] for k in data.files if "elastic_slip" in k]
+        assert slips and np.abs(slips[0]).max() > 1e-6
     assert not (stopped / "summary.json").exists()
     assert len(read_history(stopped / "history.csv")["step"]) == 3
     row2 = int(full.history[1]["step"])
