@@ -17,33 +17,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import pickle
 from pathlib import Path
 
 import numpy as np
 
-from dolfinx_preform.checkpoint import CHECKPOINT_DIR
-from dolfinx_preform.post.wrinkles import LEVELS_FILE, crest_profile, read_levels
+from dolfinx_preform.post.wrinkles import crest_profile, read_levels_so_far
 
 OUT = Path(__file__).resolve().parent / "results" / "wrinkles.json"
-
-
-def _levels(run_dir: Path) -> tuple[dict, str]:
-    if (run_dir / LEVELS_FILE).is_file():
-        return read_levels(run_dir), LEVELS_FILE
-    cks = sorted((run_dir / CHECKPOINT_DIR).glob("step-*"))
-    if not cks:
-        raise SystemExit(f"{run_dir}: neither {LEVELS_FILE} nor a checkpoint")
-    with open(cks[-1] / "frames.pkl", "rb") as f:
-        frames = pickle.load(f)
-    frames = [fr for fr in frames if "X" in fr]
-    nc = len(frames[0]["values"]) if frames else 0
-    return {
-        "penetration": np.array([fr["penetration"] for fr in frames]),
-        "X": [fr["X"] for fr in frames],
-        "x": [fr["x"] for fr in frames],
-        "wrinkling": [fr.get("wrinkling", np.full(nc, np.nan)) for fr in frames],
-    }, f"{cks[-1].name}/frames.pkl"
 
 
 def main():
@@ -53,7 +33,7 @@ def main():
     args = p.parse_args()
     data = json.loads(OUT.read_text()) if OUT.exists() else {}
     for run_dir in args.runs:
-        lv, source = _levels(run_dir)
+        lv, source = read_levels_so_far(run_dir)
         rec = {"source": source, "levels": {}}
         for i, d in enumerate(lv["penetration"]):
             w = np.asarray(lv["wrinkling"][i], float)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LEVELS_FILE", "crest_profile", "read_levels", "write_levels"]
+__all__ = ["LEVELS_FILE", "crest_profile", "read_levels", "read_levels_so_far", "write_levels"]
 
 LEVELS_FILE = "levels.npz"
 
@@ -104,3 +104,29 @@ def read_levels(run_dir: str | os.PathLike) -> dict[str, np.ndarray]:
         raise FileNotFoundError(f"{path}: no output levels (a drape run writes them at its end)")
     with np.load(path) as z:
         return {k: z[k] for k in z.files}
+
+
+def read_levels_so_far(run_dir: str | os.PathLike) -> tuple[dict, str]:
+    """(levels, source): the arrays of ``DIR/levels.npz`` (:func:`read_levels`) or, for a
+    run that has none yet (running, stopped, killed), the output levels so far from the
+    picture frames of its newest checkpoint, with the same keys ("X", "x", "wrinkling"
+    as lists of per-level arrays). ``source`` names the file read."""
+    import pickle
+
+    from ..checkpoint import CHECKPOINT_DIR
+
+    run_dir = Path(run_dir)
+    if (run_dir / LEVELS_FILE).is_file():
+        return read_levels(run_dir), LEVELS_FILE
+    cks = sorted((run_dir / CHECKPOINT_DIR).glob("step-*"))
+    if not cks:
+        raise FileNotFoundError(f"{run_dir}: neither {LEVELS_FILE} nor a checkpoint")
+    with open(cks[-1] / "frames.pkl", "rb") as f:
+        frames = [fr for fr in pickle.load(f) if "X" in fr]
+    nc = len(frames[0]["values"]) if frames else 0
+    return {
+        "penetration": np.array([fr["penetration"] for fr in frames], float),
+        "X": [fr["X"] for fr in frames],
+        "x": [fr["x"] for fr in frames],
+        "wrinkling": [fr.get("wrinkling", np.full(nc, np.nan)) for fr in frames],
+    }, f"{cks[-1].name}/frames.pkl"
