@@ -132,9 +132,11 @@ run_tests() {
   local batch
   # (tests/regression in three parts: at np=2 the single batch ended with exit 157 four
   # files in, and tests/regression/test_[a-e]*.py failed one run in three with "PETSc
-  # error 101" in test_explicit_drape's first solve, each file passing on its own)
+  # error 101" in test_explicit_drape's first solve, each file passing on its own; and
+  # test_[f-z]*.py at np=2 ended with exit 15 in test_unit_cell_study once the explicit
+  # drape's restart tests had a friction variant, each part passing on its own)
   local -a groups=("tests/regression/test_[a-d]*.py" "tests/regression/test_e*.py"
-    "tests/regression/test_[f-z]*.py"
+    "tests/regression/test_[f-r]*.py" "tests/regression/test_[s-z]*.py"
     "tests/unit/test_[ab]*.py" "tests/unit/test_c*.py"
     "tests/unit/test_[d-m]*.py" "tests/unit/test_[n-r]*.py" "tests/unit/test_[s-z]*.py")
   if [ $# -gt 0 ]; then  # the caller's own selection: one run each way
