@@ -101,8 +101,11 @@ def _compare(full, restarted, *, exact, rtol=1e-10):
         else:
             # the tow strain (l² − L²) / 2L² of ~1e-7 is a difference of O(1) numbers: its
             # rounding floor is absolute, a few ulp of 1 (measured at np=2 on DOLFINx 0.9:
-            # 2.2e-16 apart, 3.6e-10 relative), so it gets an absolute floor of 1e-14
-            atol = 1e-14 if col == "max_tow_strain" else 1e-300
+            # 2.2e-16 apart, 3.6e-10 relative), so it gets an absolute floor of 1e-14; so do
+            # the draw-ins, differences of positions of up to 8 in (the friction variant's
+            # ~1e-9 in draw-in: 1.1e-15 in apart at np=2 on DOLFINx 0.9, 1.6e-5 relative)
+            floor = col == "max_tow_strain" or col.startswith("drawin")
+            atol = 1e-14 if floor else 1e-300
             np.testing.assert_allclose(b, a, rtol=rtol, atol=atol, err_msg=col)
 
 
