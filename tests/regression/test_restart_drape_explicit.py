@@ -362,10 +362,10 @@ SYMMETRIC = [
 
 def test_drape_restart_with_the_symmetry_eliminated_is_bit_for_bit(shared_tmp, capsys, comm):
     """On the reduced system u = S ũ every rank factorises with sequential MUMPS
-    (``REDUCED_MUMPS``), so the run is deterministic at any rank count: stopped after
-    step 8 and restarted from its checkpoint of step 6, it repeats the uninterrupted
-    history bit for bit, serially and at two ranks on DOLFINx 0.11 (parallel MUMPS on the reduced matrix
-    parted two identical two-rank runs in the last digits: measured)."""
+    (``REDUCED_MUMPS``): stopped after step 8 and restarted from its checkpoint of step
+    6, the run repeats the uninterrupted history bit for bit serially, and at two ranks
+    on DOLFINx 0.11 (parallel MUMPS on the reduced matrix parted two identical two-rank
+    runs in the last digits: measured); on DOLFINx 0.9 at two ranks within 1e-10."""
     case = load_case("drape", overrides=SYMMETRIC)
     full, full_dir = run_case(case, shared_tmp / "sym-full", comm)
     assert full.status == "completed"
