@@ -284,7 +284,8 @@ def combined_step(*steps: float) -> float:
     theirs (Weyl, K_k positive semi-definite), and ω_k = 2 safety / dt_k. Taking the
     smallest step alone instead let a drape at cell 1/2 in, its contact and selective
     tow steps both 3.1e-6 s, grow unstable from 0.24 in of travel (measured: kinetic
-    energy 7000 times the punch work at 0.39 in; stable with a step 0.56 times as long)."""
+    energy 6800 times the punch work at 0.39 in; with a step 0.56 times as long it was
+    stable to 0.32 in, as far as it was run)."""
     inv = sum(1.0 / dt**2 for dt in steps if math.isfinite(dt))
     return 1.0 / math.sqrt(inv) if inv > 0.0 else math.inf
 
