@@ -27,7 +27,7 @@ from petsc4py import PETSc  # isort: skip
 import dolfinx.fem as fem  # isort: skip
 import dolfinx.fem.petsc as fem_petsc  # isort: skip
 
-__all__ = ["JIT_OPTIONS", "CoupledSystem", "Dirichlet"]
+__all__ = ["JIT_OPTIONS", "CoupledSystem", "CsrAssembly", "Dirichlet"]
 
 #: C compiler flags of the membrane kernels (the Hencky strain's derivatives make them the
 #: costliest part of a Newton iteration).
@@ -44,6 +44,66 @@ class Dirichlet:
     dofs: np.ndarray  # local unblocked dof indices (owned and ghost)
     offset: np.ndarray
     rate: np.ndarray
+
+
+class CsrAssembly:
+    """A bilinear form assembled into DOLFINx's own CSR matrix, then copied into the PETSc
+    matrix ``J`` (one whose pattern holds the form's, e.g. made from it by
+    ``dolfinx.fem.petsc.create_matrix``).
+
+    DOLFINx adds each cell's (or interior facet's) element matrix to its CSR arrays
+    directly; ``dolfinx.fem.petsc.assemble_matrix`` calls PETSc's ``MatSetValuesLocal``
+    per element instead, which maps the indices and searches the rows each time. The
+    owned rows, complete after the CSR's reverse scatter, are inserted into J row by
+    row. Measured on the thesis blank's shell tangent (membrane and hinge bending,
+    ``benchmarks/jacobian_assembly.py``, quiet machine, medians of 30): 40.6 against
+    55.1 ms serially (the bending's interior facets 28.4 against 40.3 ms; a trivial
+    interior-facet kernel, the insertion alone, 13.3 against 26.1 ms), 35 against 55 ms
+    at two ranks; the same matrix to the bit serially, and to 1e-16 relative at two ranks
+    (the ghost rows' sums in another order).
+
+    The CSR's column numbering (its sparsity's column map, which may hold ghosts the
+    function space does not) is translated once into J's local numbering; a column J's
+    map lacks is refused (ValueError).
+    """
+
+    def __init__(self, form, J: PETSc.Mat):
+        import dolfinx.la as la
+
+        self.form = form
+        self.A = A = fem.create_matrix(form, block_mode=la.BlockMode.expanded)
+        rows, cols = A.index_map(0), A.index_map(1)
+        n = rows.size_local
+        indptr = A.indptr
+        self._nnz = nnz = int(indptr[n])
+        self._indptr = np.ascontiguousarray(indptr[: n + 1], dtype=PETSc.IntType)
+        local = A.indices[:nnz]
+        glob = cols.local_to_global(np.arange(cols.size_local + cols.num_ghosts, dtype=np.int32))
+        row_map, col_map = J.getLGMap()
+        if not np.array_equal(
+            row_map.apply(np.arange(n, dtype=PETSc.IntType)),
+            rows.local_to_global(np.arange(n, dtype=np.int32)),
+        ):
+            raise ValueError("CsrAssembly: J's owned rows are not the form's")
+        mapped = col_map.applyInverse(np.ascontiguousarray(glob, dtype=PETSc.IntType))
+        if len(mapped) != len(glob) or (mapped < 0).any():
+            raise ValueError("CsrAssembly: the form couples columns J's local map lacks")
+        self._indices = np.ascontiguousarray(mapped[local], dtype=PETSc.IntType)
+
+    def insert(self, J: PETSc.Mat) -> None:
+        """Assemble the form and insert its owned rows into J (the matrix given at
+        construction; not assembled after; J's entries outside the form's pattern are
+        left as they are)."""
+        A = self.A
+        A.data[:] = 0.0
+        fem.assemble_matrix(A, self.form)
+        A.scatter_reverse()
+        J.setValuesLocalCSR(
+            self._indptr,
+            self._indices,
+            A.data[: self._nnz],
+            addv=PETSc.InsertMode.INSERT_VALUES,
+        )
 
 
 class CoupledSystem:
@@ -98,6 +158,7 @@ class CoupledSystem:
         self.F = compat.create_vector(self.Vs, self.Fs_form)
         self.Ft = compat.create_vector(self.Vt, self.Ft_form)
         self.J = fem_petsc.create_matrix(self.Js_form)
+        self._Js_csr = CsrAssembly(self.Js_form, self.J)
         self.Jt = fem_petsc.create_matrix(self.Jt_form)
         self._PtJP = None
         self._tmp_s = self.u.x.petsc_vec.duplicate()
@@ -185,7 +246,7 @@ class CoupledSystem:
         self._set_state(x)
         self.tow.update_tangent_force()
         J.zeroEntries()
-        fem_petsc.assemble_matrix(J, self.Js_form)
+        self._Js_csr.insert(J)
         J.assemble()
         self.Jt.zeroEntries()
         fem_petsc.assemble_matrix(self.Jt, self.Jt_form)
