@@ -826,6 +826,12 @@ class ToolsConfig(_Model):
         "slip rate below which friction is viscous (friction_law = 'slip_rate'), in/s",
         gt=0,
     )
+    contact_smoothing: float = _real(
+        0.0,
+        "width δ of the penalty's C¹ rounding at first touch, in: the force grows as "
+        "(p + δ/2)² / 2δ for penetrations p within ±δ/2 (0: the kinked penalty ⟨p⟩)",
+        ge=0,
+    )
     holder_pressure: float = _real(
         0.0,
         "clamping pressure of the holder plates on the blank, psi (0: zero gap, the "
@@ -1052,6 +1058,13 @@ class DrapeCase(_Model):
                 f"{p:g} psi: must be in [0, k · tows.thickness / 2 = "
                 f"{0.5 * k * self.tows.thickness:.4g}) psi (k = {k:.4g} psi/in, the "
                 "contact penalty: the plates would sink half a tow into the blank)",
+            )
+        d = self.tools.contact_smoothing
+        if not d < self.tows.thickness:
+            raise InputError(
+                "tools.contact_smoothing",
+                f"{d:g} in: must be in [0, tows.thickness = {self.tows.thickness:g}) in (the "
+                "rounding would press on nodes half a tow away from a tool)",
             )
         if (
             self.solver.method == "explicit"

@@ -282,7 +282,11 @@ class Drape:
         self.punch = Sphere(tl.punch_radius, (c[0], c[1], -tl.punch_radius), name="punch")
         self.penalty = penalty_stiffness(case)
         # the clamp: each plate's face p / k into the blank's mid-surface (0: zero gap)
-        self.holder_clamp = tl.holder_pressure / self.penalty
+        self.holder_clamp = (
+            PenaltyContact.penetration_for(tl.holder_pressure / self.penalty, tl.contact_smoothing)
+            if tl.holder_pressure > 0.0
+            else 0.0
+        )
         self.plates = [
             HolderPlate(
                 tl.holder_opening / 2,
@@ -303,6 +307,7 @@ class Drape:
             slip_rate_regularisation=tl.slip_rate_regularisation,
             friction_law=tl.friction_law,
             stick_length=tl.stick_length,
+            smoothing=tl.contact_smoothing,
         )
         mass = case.loading.mass_scale * lumped_mass(sys_).function.x.array
         self.inertia = BackwardEulerInertia(self.nodes, mass)

@@ -299,15 +299,18 @@ def _contact_step(drape: Drape, mass: LumpedMass, safety: float, u=None) -> floa
     the largest number of tools a node touches there (a blank pressed between the
     holder plates touches both: 2 k a) and, with friction μ, the stick μ N / s_e =
     μ k a g / s_e (s_e ``tools.stick_length``, g twice the deepest penetration, so that
-    it may double before the next check) and the coupling μ k a t nᵀ (|t| ≤ 1) of the
-    normal force's growth."""
+    it may double before the next check; with the rounding δ of
+    ``tools.contact_smoothing`` a node touches from g < δ/2 and g is at least δ/2) and the
+    coupling μ k a t nᵀ (|t| ≤ 1) of the normal force's growth."""
     n = drape.nodes.n_owned
     m = mass.function.x.array[: 3 * n : 3]
     c = drape.contact
     x = drape.nodes.positions(np.zeros(3 * n) if u is None else u)
     load = drape.system._load
     gaps = np.array([tool.gap(x, load)[0] for tool in c.tools]).reshape(len(c.tools), n)
-    local = np.array([(gaps < 0.0).sum(axis=0).max(initial=0), -gaps.min(initial=0.0)], dtype=float)
+    # touching: within the penalty's rounding (tools.contact_smoothing δ: force from g < δ/2)
+    touch = (gaps < 0.5 * c.smoothing).sum(axis=0).max(initial=0)
+    local = np.array([touch, max(-gaps.min(initial=0.0), 0.5 * c.smoothing)], dtype=float)
     both = np.zeros(2)
     drape.comm.Allreduce(local, both, op=MPI.MAX)
     count, deepest = both
@@ -401,8 +404,8 @@ class ExplicitDrape:
         d = self.drape
         x = d.nodes.positions(self.integrator.x.array_r)
         g, n, _H = d.punch.gap(x, self.system._load)
-        pen = np.maximum(-g, 0.0)
-        return float((d.penalty * d.nodes.area * pen * n[:, 2]).sum())
+        phi, _ = d.contact.pressure_gap(g)
+        return float((d.penalty * d.nodes.area * phi * n[:, 2]).sum())
 
     def current_step(self) -> float:
         """The nominal step, lowered if the membrane's or the contact's step at the

@@ -40,6 +40,7 @@ express (e.g. u_x = u_y on a diagonal node).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,8 +161,12 @@ class PenaltyContact(_Term):
         *,
         friction_law: str = "stick_slip",
         stick_length: float = 1e-3,
+        smoothing: float = 0.0,
     ):
         super().__init__(nodes)
+        if not smoothing >= 0.0:
+            raise ValueError(f"smoothing = {smoothing!r}: must be >= 0 in")
+        self.smoothing = float(smoothing)
         if friction_law not in FRICTION_LAWS:
             raise ValueError(f"friction_law = {friction_law!r}: must be one of {FRICTION_LAWS}")
         if not stick_length > 0.0:
@@ -199,7 +204,7 @@ class PenaltyContact(_Term):
         x = self.nodes.positions(u)
         e_new = np.zeros_like(self.e_n)
         for ti, (_tool, g, n, _H) in enumerate(self._tool_terms(x, load)):
-            act = g < 0.0
+            act = self._active(g)
             if act.any():
                 e_tr = self._trial(ti, act, x, n[act])[0]
                 r = np.linalg.norm(e_tr, axis=1)
@@ -221,6 +226,30 @@ class PenaltyContact(_Term):
             g, n, H = tool.gap(x, load)
             yield tool, g, n, H
 
+    def pressure_gap(self, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(φ, φ'): the normal force per unit penalty and area (in) as a function of the
+        penetration p = −g, and its derivative. δ = ``smoothing`` 0: φ = ⟨p⟩. δ > 0:
+        φ = (p + δ/2)² / (2δ) for |p| < δ/2, p beyond (C¹; the same force wherever a node
+        is at least δ/2 in, e.g. the clamp's p/k)."""
+        p = -g
+        d = self.smoothing
+        if d == 0.0:
+            return np.maximum(p, 0.0), (p > 0.0).astype(float)
+        q = np.clip(p + 0.5 * d, 0.0, d)
+        return np.where(p >= 0.5 * d, p, q * q / (2 * d)), q / d
+
+    @staticmethod
+    def penetration_for(phi: float, smoothing: float) -> float:
+        """The penetration p (in) at which :meth:`pressure_gap`'s φ equals ``phi`` > 0 (in)
+        with rounding δ = ``smoothing``: φ itself where φ ≥ δ/2, √(2δφ) − δ/2 below."""
+        d = float(smoothing)
+        if phi >= 0.5 * d:
+            return float(phi)
+        return math.sqrt(2.0 * d * phi) - 0.5 * d
+
+    def _active(self, g: np.ndarray) -> np.ndarray:
+        return g < 0.5 * self.smoothing
+
     def forces(self, u, load):
         key = (load, u[: 3 * self.nodes.n_owned].tobytes())
         if self._cache is not None and self._cache[0] == key:
@@ -230,24 +259,24 @@ class PenaltyContact(_Term):
         f = np.zeros_like(x)
         K = np.zeros((len(x), 3, 3))
         for ti, (_tool, g, n, H) in enumerate(self._tool_terms(x, load)):
-            pen = np.maximum(-g, 0.0)
-            act = pen > 0.0
+            act = self._active(g)
             if not act.any():
                 continue
+            phi, dphi = self.pressure_gap(g[act])
             ka = self.k * a[act]
-            na, pa = n[act], pen[act]
-            f[act] -= (ka * pa)[:, None] * na
+            na = n[act]
+            f[act] -= (ka * phi)[:, None] * na
             K[act] += ka[:, None, None] * (
-                na[:, :, None] * na[:, None, :] - pa[:, None, None] * H[act]
+                dphi[:, None, None] * na[:, :, None] * na[:, None, :] - phi[:, None, None] * H[act]
             )
             if self.mu > 0.0:
-                ft, Kt = self._friction(ti, act, x, na, H[act], ka, pa)
+                ft, Kt = self._friction(ti, act, x, na, H[act], ka, phi, dphi)
                 f[act] += ft
                 K[act] += Kt
         self._cache = (key, (f, K))
         return f, K
 
-    def _friction(self, ti, act, x, n, H, ka, pen):
+    def _friction(self, ti, act, x, n, H, ka, phi, dphi):
         """The tool drags the node with −μ N t, N = k a ⟨−g⟩; its residual share is +μ N t.
 
         "slip_rate": t = w / √(|w|² + ε²), w = P Δx the step's slip and ε = v_ε Δt (so
@@ -273,22 +302,22 @@ class PenaltyContact(_Term):
             r = np.sqrt(ww + self.eps**2)
             t = w / r[:, None]
             dt_dw = (eye - t[:, :, None] * t[:, None, :]) / r[:, None, None]
-        normal_force = ka * pen  # lbf
+        normal_force = ka * phi  # lbf
         f = self.mu * normal_force[:, None] * t
         nv = np.einsum("ni,ni->n", n, v)
         Hv = np.einsum("nij,nj->ni", H, v)
         dw = Pn - nv[:, None, None] * H - n[:, :, None] * Hv[:, None, :]
         K = self.mu * normal_force[:, None, None] * np.einsum("nij,njk->nik", dt_dw, dw)
         # dN/du = −k a n (the pressure grows as the gap closes)
-        K -= self.mu * ka[:, None, None] * (t[:, :, None] * n[:, None, :])
+        K -= self.mu * (ka * dphi)[:, None, None] * (t[:, :, None] * n[:, None, :])
         return f, K
 
     def tool_force(self, u, load, tool) -> np.ndarray:
         """Total force (lbf, 3-vector summed over ranks) the membrane puts on ``tool``."""
         x = self.nodes.positions(u)
         g, n, _H = tool.gap(x, load)
-        pen = np.maximum(-g, 0.0)
-        local = ((self.k * self.nodes.area * pen)[:, None] * n).sum(axis=0)
+        phi, _ = self.pressure_gap(g)
+        local = ((self.k * self.nodes.area * phi)[:, None] * n).sum(axis=0)
         return -self.nodes.V.mesh.comm.allreduce(local)
 
     def max_penetration(self, u, load) -> float:

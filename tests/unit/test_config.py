@@ -695,6 +695,7 @@ def test_drape_defaults_are_the_thesis_hemisphere_case():
     assert c.tows.compression_ratio == 0.0  # dry tows go slack in compression
     assert t.friction == 0.0  # free to slide between the plates
     assert (t.friction_law, t.stick_length) == ("stick_slip", 1e-3)  # when friction is set
+    assert t.contact_smoothing == 0.0  # the kinked penalty unless asked
 
 
 @pytest.mark.parametrize(
@@ -709,6 +710,8 @@ def test_drape_defaults_are_the_thesis_hemisphere_case():
         ("tools.friction", "-0.1", "tools.friction"),
         ("tools.friction_law", "dry", "tools.friction_law"),
         ("tools.stick_length", "0", "tools.stick_length"),
+        ("tools.contact_smoothing", "-1e-4", "tools.contact_smoothing"),
+        ("tools.contact_smoothing", "0.016", "tools.contact_smoothing"),  # a tow's thickness
         ("tools.punch", "1", "tools.punch"),
     ],
 )

@@ -280,6 +280,18 @@ def test_friction_bad_inputs():
         PenaltyContact(block, [Plane((0, 0, 0))], 1e3, friction=0.3, stick_length=0.0)
 
 
+def _assert_tangent_is_the_force_derivative(contact, block, u, K, h=1e-8):
+    """Each node's 3 × 3 tangent block against central differences of its force."""
+    for i in range(len(block.X)):
+        for c in range(3):
+            up, um = u.copy(), u.copy()
+            up[3 * i + c] += h
+            um[3 * i + c] -= h
+            fp, _ = contact.forces(up, 0.0)
+            fm, _ = contact.forces(um, 0.0)
+            assert np.allclose((fp[i] - fm[i]) / (2 * h), K[i][:, c], rtol=1e-5, atol=1e-6)
+
+
 @pytest.mark.parametrize("law", ["slip_rate", "stick_slip"])
 def test_friction_tangent_matches_finite_differences(law):
     """On a sphere (the normal turns with the node), the friction tangent is the
@@ -307,15 +319,7 @@ def test_friction_tangent_matches_finite_differences(law):
         act = g < 0.0
         r = np.linalg.norm(contact._trial(0, act, x, n[act])[0], axis=1)
         assert (r > 2e-4).any() and (r < 2e-4).any()
-    h = 1e-8
-    for i in range(len(block.X)):
-        for c in range(3):
-            up, um = u.copy(), u.copy()
-            up[3 * i + c] += h
-            um[3 * i + c] -= h
-            fp, _ = contact.forces(up, 0.0)
-            fm, _ = contact.forces(um, 0.0)
-            assert np.allclose((fp[i] - fm[i]) / (2 * h), K[i][:, c], rtol=1e-5, atol=1e-6)
+    _assert_tangent_is_the_force_derivative(contact, block, u, K)
 
 
 def test_backward_euler_energy_identity():
@@ -332,3 +336,49 @@ def test_backward_euler_energy_identity():
         _ke, diss = inertia.finish_step(u.ravel())
         work -= diss
     assert inertia.kinetic_energy() == pytest.approx(work, rel=1e-12)
+
+
+def test_contact_smoothing_is_c1_and_keeps_the_force_beyond_half_its_width():
+    """φ(p) of ``smoothing`` δ: 0 below −δ/2, (p + δ/2)² / 2δ within ±δ/2, p beyond; φ
+    and φ' continuous at ±δ/2; ``penetration_for`` inverts φ (the clamp's offset)."""
+    d = 1e-4
+    contact = PenaltyContact(_block(n=1), [Plane((0, 0, 0))], 1e3, smoothing=d)
+    p = np.array([-1e-3, -0.5 * d, -0.25 * d, 0.0, 0.25 * d, 0.5 * d, 2e-3])
+    phi, dphi = contact.pressure_gap(-p)
+    q = p + 0.5 * d
+    expect = np.where(p >= 0.5 * d, p, np.where(p > -0.5 * d, q * q / (2 * d), 0.0))
+    assert np.allclose(phi, expect, rtol=0, atol=1e-18)
+    assert np.allclose(dphi, np.clip(q / d, 0.0, 1.0), rtol=0, atol=1e-15)
+    e = 1e-12  # continuity of φ and φ' across ±δ/2
+    for p0 in (-0.5 * d, 0.5 * d):
+        f2, df2 = contact.pressure_gap(-np.array([p0 - e, p0 + e]))
+        assert abs(f2[1] - f2[0]) < 10 * e and abs(df2[1] - df2[0]) < 1e-7
+    for target in (1e-6, 4.57e-5, 3e-4):  # below and above δ/2
+        pen = PenaltyContact.penetration_for(target, d)
+        assert contact.pressure_gap(np.array([-pen]))[0][0] == pytest.approx(target, rel=1e-12)
+    unsmoothed = PenaltyContact(_block(n=1), [Plane((0, 0, 0))], 1e3)
+    phi0, dphi0 = unsmoothed.pressure_gap(-p)
+    assert np.array_equal(phi0, np.maximum(p, 0.0)) and np.array_equal(dphi0, p > 0)
+    with pytest.raises(ValueError, match=r"smoothing = -1e-05: must be >= 0 in"):
+        PenaltyContact(_block(n=1), [Plane((0, 0, 0))], 1e3, smoothing=-1e-5)
+
+
+@pytest.mark.parametrize("law", ["slip_rate", "stick_slip"])
+def test_smoothed_contact_tangent_matches_finite_differences(law):
+    """With the rounding (δ = 2e-3 in) and friction on a sphere: nodes on both sides of
+    −δ/2 < p < δ/2 and beyond it, the tangent the derivative of the force."""
+    block = _block()
+    sphere = Sphere(10.0, (0.1, 0.1, -10.0))
+    d = 2e-3
+    contact = PenaltyContact(
+        block, [sphere], 1e3, friction=0.4, friction_law=law, stick_length=2e-4, smoothing=d
+    )
+    rng = np.random.default_rng(7)
+    u0 = rng.uniform(-1e-3, 1e-3, 3 * len(block.X))
+    u0[2::3] = rng.uniform(-3e-3, 1e-3, len(block.X))
+    contact.start_step(u0, 1.0)
+    u = u0 + rng.uniform(-2e-4, 2e-4, u0.size)
+    g = sphere.gap(block.positions(u), 0.0)[0]
+    assert ((np.abs(g) < 0.5 * d) & (g > -0.5 * d)).any() and (g < -0.5 * d).any()
+    _f, K = contact.forces(u, 0.0)
+    _assert_tangent_is_the_force_derivative(contact, block, u, K)
