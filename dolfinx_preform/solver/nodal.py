@@ -149,6 +149,12 @@ class PenaltyContact(_Term):
               grows as the steps shrink.
         stick_length: s_e (in), the elastic slip of ``"stick_slip"`` before sliding.
         slip_rate_regularisation: v_ε (in/s) of ``"slip_rate"``.
+        smoothing: δ (in) of :meth:`pressure_gap`, the penalty's C¹ rounding at first
+            touch (0: the kinked ⟨p⟩). The kink makes Newton cycle: on the thesis drape,
+            4–8 nodes at the holder's rounded rim went in and out of contact from one
+            iteration to the next in the stalled attempts; with δ = 9e-5 in the thesis
+            command took 5516 instead of 8045 iterations (README, "The Jacobian through
+            DOLFINx's CSR, and a rounded penalty").
     """
 
     def __init__(
