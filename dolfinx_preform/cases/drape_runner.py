@@ -158,7 +158,8 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
     blank's edge first entered the opening, null if it never did), the draw-in at the end (with the
     kinematic draw-in of the diagonal tows' corners,
     :func:`~..post.theory.diagonal_tow_drawin`), the largest wrinkling indicator, the
-    symmetry errors (:meth:`~.drape.Drape.symmetry_errors`), counts, timings, mesh, units
+    symmetry errors (:meth:`~.drape.Drape.symmetry_errors`), counts (with the rejected
+    load steps by reason), timings, mesh, units
     and the case. ``run`` is the :class:`~.drape.Drape` (the explicit run's own one). Collective.
     """
     from .drape import edge_entered_opening_at
@@ -197,6 +198,9 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "max_kinetic_energy_share_after_first_output_level": _ke_share(outcome.history, case),
         "steps": outcome.steps,
         "attempts": outcome.attempts,
+        # why load steps were cut back, counted by reason (in this process: a restarted
+        # run counts from its restart; the explicit solver has none)
+        "rejected_steps": dict(getattr(outcome, "rejections", None) or {}),
         "wall_time": outcome.wall_time,
         "setup_time": setup_time,
         "time_assembling_residual": run.system.timers["residual"],

@@ -93,6 +93,10 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
     assert summary["max_wrinkling"] == pytest.approx(max(hist["wrinkling"]))
     assert summary["edge_entered_opening_at"] is None  # the margin stays > 0.99 in to 0.2 in
     assert min(hist["holder_margin"]) > 0.99
+    # the cut-back steps by reason: one per attempt that was not a step
+    rejected = summary["rejected_steps"]
+    assert sum(rejected.values()) == summary["attempts"] - summary["steps"]
+    assert all(isinstance(k, str) and v > 0 for k, v in rejected.items())
     drawin = summary["drawin"]
     assert drawin["edge_midpoints"] == pytest.approx(hist["drawin_edge"][-1])
     assert drawin["corners_on_tows"] == pytest.approx(hist["drawin_corner_tow"][-1])
