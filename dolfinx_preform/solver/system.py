@@ -62,9 +62,10 @@ class CsrAssembly:
     at two ranks; the same matrix to the bit serially, and to 1e-16 relative at two ranks
     (the ghost rows' sums in another order).
 
-    The CSR's column numbering (its sparsity's column map, which may hold ghosts the
-    function space does not) is translated once into J's local numbering; a column J's
-    map lacks is refused (ValueError).
+    The CSR's local columns are translated once into global ones (its sparsity's column
+    map, which may hold ghosts the function space does not), and the rows go in as J's
+    owned rows (``MatSetValues`` per row, global indices; J's owned range must be the
+    form's, else ValueError).
     """
 
     def __init__(self, form, J: PETSc.Mat):
@@ -74,21 +75,16 @@ class CsrAssembly:
         self.A = A = fem.create_matrix(form, block_mode=la.BlockMode.expanded)
         rows, cols = A.index_map(0), A.index_map(1)
         n = rows.size_local
+        if (rows.local_range[0], n) != (J.getOwnershipRange()[0], J.getLocalSize()[0]):
+            raise ValueError("CsrAssembly: J's owned rows are not the form's")
         indptr = A.indptr
         self._nnz = nnz = int(indptr[n])
         self._indptr = np.ascontiguousarray(indptr[: n + 1], dtype=PETSc.IntType)
-        local = A.indices[:nnz]
+        # global column numbers: J's own local map need not hold them all (on DOLFINx 0.9
+        # it is the function space's, while an owned row also couples to the nodes of
+        # the other ranks' cells next to it)
         glob = cols.local_to_global(np.arange(cols.size_local + cols.num_ghosts, dtype=np.int32))
-        row_map, col_map = J.getLGMap()
-        if not np.array_equal(
-            row_map.apply(np.arange(n, dtype=PETSc.IntType)),
-            rows.local_to_global(np.arange(n, dtype=np.int32)),
-        ):
-            raise ValueError("CsrAssembly: J's owned rows are not the form's")
-        mapped = col_map.applyInverse(np.ascontiguousarray(glob, dtype=PETSc.IntType))
-        if len(mapped) != len(glob) or (mapped < 0).any():
-            raise ValueError("CsrAssembly: the form couples columns J's local map lacks")
-        self._indices = np.ascontiguousarray(mapped[local], dtype=PETSc.IntType)
+        self._indices = np.ascontiguousarray(glob[A.indices[:nnz]], dtype=PETSc.IntType)
 
     def insert(self, J: PETSc.Mat) -> None:
         """Assemble the form and insert its owned rows into J (the matrix given at
@@ -98,7 +94,7 @@ class CsrAssembly:
         A.data[:] = 0.0
         fem.assemble_matrix(A, self.form)
         A.scatter_reverse()
-        J.setValuesLocalCSR(
+        J.setValuesCSR(
             self._indptr,
             self._indices,
             A.data[: self._nnz],
@@ -158,7 +154,11 @@ class CoupledSystem:
         self.F = compat.create_vector(self.Vs, self.Fs_form)
         self.Ft = compat.create_vector(self.Vt, self.Ft_form)
         self.J = fem_petsc.create_matrix(self.Js_form)
-        self._Js_csr = CsrAssembly(self.Js_form, self.J)
+        # made at the first Jacobian (collective): DOLFINx's CSR matrix holds MPI
+        # communicators (measured: under MPICH fewer than 1000 alive exhaust its 2048
+        # context ids), and a system that never assembles a Jacobian (the explicit
+        # drape's) need not hold one
+        self._Js_csr: CsrAssembly | None = None
         self.Jt = fem_petsc.create_matrix(self.Jt_form)
         self._PtJP = None
         self._tmp_s = self.u.x.petsc_vec.duplicate()
@@ -246,6 +246,8 @@ class CoupledSystem:
         self._set_state(x)
         self.tow.update_tangent_force()
         J.zeroEntries()
+        if self._Js_csr is None:
+            self._Js_csr = CsrAssembly(self.Js_form, J)
         self._Js_csr.insert(J)
         J.assemble()
         self.Jt.zeroEntries()

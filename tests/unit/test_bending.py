@@ -135,9 +135,10 @@ def test_the_csr_assembly_gives_petscs_matrix(comm):
 
 def test_the_csr_assembly_translates_columns_into_a_wider_pattern(comm):
     """A cells-only form (the membrane's tangent) inserted into a matrix made from a form
-    with interior facets too: its CSR's column map holds fewer ghosts than the matrix's
-    (measured at two ranks on this 48 × 48 blank: 219 against 222 ghost columns on one
-    rank), so the columns are translated; the result is ``assemble_matrix``'s."""
+    with interior facets too: its CSR's column map holds other ghosts than the matrix's
+    local map (measured at two ranks on this 48 × 48 blank on DOLFINx 0.11: 219 against
+    222 ghost columns on one rank; on 0.9 the matrix's map is the function space's), so
+    the rows go in with global columns; the result is ``assemble_matrix``'s."""
     import dolfinx.fem.petsc as fem_petsc
     import ufl
     from petsc4py import PETSc
