@@ -56,11 +56,11 @@ class CsrAssembly:
     per element instead, which maps the indices and searches the rows each time. The
     owned rows, complete after the CSR's reverse scatter, are inserted into J row by
     row. Measured on the thesis blank's shell tangent (membrane and hinge bending,
-    ``benchmarks/jacobian_assembly.py``, quiet machine, medians of 30): 40.6 against
-    55.1 ms serially (the bending's interior facets 28.4 against 40.3 ms; a trivial
-    interior-facet kernel, the insertion alone, 13.3 against 26.1 ms), 35 against 55 ms
-    at two ranks; the same matrix to the bit serially, and to 1e-16 relative at two ranks
-    (the ghost rows' sums in another order).
+    ``benchmarks/jacobian_assembly.py``, quiet machine, medians of 30): 42.8 against
+    59.0 ms serially (the bending's interior facets 27.3 against 40.9 ms; a trivial
+    interior-facet kernel, the insertion alone, 12.6 against 26.6 ms), 35.4 against
+    57.6 ms at two ranks; the same matrix to the bit serially, and to 1e-16 relative at
+    two ranks (the ghost rows' sums in another order).
 
     The CSR's local columns are translated once into global ones (its sparsity's column
     map, which may hold ghosts the function space does not), and the rows go in as J's
