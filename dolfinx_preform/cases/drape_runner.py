@@ -200,7 +200,7 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "attempts": outcome.attempts,
         # why load steps were cut back, counted by reason (in this process: a restarted
         # run counts from its restart; the explicit solver has none)
-        "rejected_steps": dict(getattr(outcome, "rejections", None) or {}),
+        "rejected_steps": dict(outcome.rejections),
         "wall_time": outcome.wall_time,
         "setup_time": setup_time,
         "time_assembling_residual": run.system.timers["residual"],

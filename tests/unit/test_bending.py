@@ -97,8 +97,8 @@ def test_the_csr_assembly_gives_petscs_matrix(comm):
     ``dolfinx.fem.petsc.assemble_matrix`` on the shell tangent with bending (cells and
     interior facets) in a bent state: the same matrix to rounding (exactly, serially:
     the same element sums in the same order; at two ranks the ghost rows' sums meet in
-    another order, measured 1.8e-15 relative on the thesis blank), and entries of J
-    outside the form's pattern are left alone."""
+    another order, measured 1.2e-16 relative in the infinity norm on the thesis blank,
+    benchmarks/results/jacobian_assembly.json)."""
     import dolfinx.fem.petsc as fem_petsc
     import ufl
     from petsc4py import PETSc

@@ -379,6 +379,6 @@ def test_smoothed_contact_tangent_matches_finite_differences(law):
     contact.start_step(u0, 1.0)
     u = u0 + rng.uniform(-2e-4, 2e-4, u0.size)
     g = sphere.gap(block.positions(u), 0.0)[0]
-    assert ((np.abs(g) < 0.5 * d) & (g > -0.5 * d)).any() and (g < -0.5 * d).any()
+    assert (np.abs(g) < 0.5 * d).any() and (g < -0.5 * d).any()
     _f, K = contact.forces(u, 0.0)
     _assert_tangent_is_the_force_derivative(contact, block, u, K)
