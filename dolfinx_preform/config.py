@@ -955,6 +955,14 @@ class DrapeSolverConfig(SolverConfig):
         "symmetric displacements only (u = S ũ, a quarter of the unknowns; exact), "
         "'penalty' ties the node pairs with a stiff spring on the full system",
     )
+    lagged_tangent: Literal["none", "bending"] = Field(
+        "none",
+        description="parts of Newton's tangent assembled once per load-step attempt, at its "
+        "first iteration, and reused for its others (a modified Newton; the residual stays "
+        "exact, so a converged step meets the same tolerance): 'none' (all of it at every "
+        "iteration) or 'bending' (the hinge bending); the medium, the tows, the contact "
+        "and the inertia are always current",
+    )
     predictor: Literal["velocity", "none"] = Field(
         "velocity",
         description="initial guess of a load step after the first: 'velocity' moves every "

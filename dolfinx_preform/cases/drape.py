@@ -270,6 +270,7 @@ class Drape:
             extra=[self.bending.residual] if self.bending is not None else (),
             tow_compression_ratio=tw.compression_ratio,
             tow_slack_strain=tw.slack_strain,
+            lagged_tangent=case.solver.lagged_tangent,
         )
         self._bending_energy = (
             fem.form(self.bending.energy(self.system.u)) if self.bending is not None else None

@@ -222,7 +222,11 @@ class NewtonSolver:
 
     def solve(self, x: PETSc.Vec) -> NewtonResult:
         """Solve F(x) = 0 from the initial guess x (updated in place). With a reduction,
-        x is first projected onto its subspace."""
+        x is first projected onto its subspace. The system's ``begin_solve()``, if it
+        has one, is called first (a lagged tangent part is assembled afresh)."""
+        begin = getattr(self.system, "begin_solve", None)
+        if begin is not None:
+            begin()
         if self.reduction is not None:
             return self._solve_reduced(x)
         return self._solve(x)

@@ -27,11 +27,16 @@ from petsc4py import PETSc  # isort: skip
 import dolfinx.fem as fem  # isort: skip
 import dolfinx.fem.petsc as fem_petsc  # isort: skip
 
-__all__ = ["JIT_OPTIONS", "CoupledSystem", "CsrAssembly", "Dirichlet"]
+__all__ = ["JIT_OPTIONS", "LAGGED_TANGENTS", "CoupledSystem", "CsrAssembly", "Dirichlet"]
 
 #: C compiler flags of the membrane kernels (the Hencky strain's derivatives make them the
 #: costliest part of a Newton iteration).
 JIT_OPTIONS = {"cffi_extra_compile_args": ["-O3", "-march=native"]}
+
+#: Which part of the membrane tangent a Newton solve assembles once, at its first
+#: iteration, and reuses for its others (:class:`CoupledSystem`, ``lagged_tangent``):
+#: none of it, or the interior-facet (hinge bending) integrals.
+LAGGED_TANGENTS = ("none", "bending")
 
 
 @dataclass
@@ -66,12 +71,22 @@ class CsrAssembly:
     map, which may hold ghosts the function space does not), and the rows go in as J's
     owned rows (``MatSetValues`` per row, global indices; J's owned range must be the
     form's, else ValueError).
+
+    **A lagged part** (``parts = (current, lagged)``, two forms whose sum is ``form``;
+    ``current`` may be None): ``lagged`` is assembled at the first :meth:`insert` after
+    :meth:`refresh` (or the first of all) and its element sums are kept; every insert
+    then starts from them and adds ``current`` (the kept values are the unscattered
+    ones, so the one reverse scatter sums both). Used for a modified Newton whose
+    soft parts (the bending, the membrane) are assembled once per load-step attempt
+    (:class:`CoupledSystem`, ``lagged_tangent``).
     """
 
-    def __init__(self, form, J: PETSc.Mat):
+    def __init__(self, form, J: PETSc.Mat, parts=None):
         import dolfinx.la as la
 
         self.form = form
+        self.parts = parts
+        self._kept: np.ndarray | None = None  # the lagged part's unscattered values
         self.A = A = fem.create_matrix(form, block_mode=la.BlockMode.expanded)
         rows, cols = A.index_map(0), A.index_map(1)
         n = rows.size_local
@@ -91,8 +106,19 @@ class CsrAssembly:
         construction; not assembled after; J's entries outside the form's pattern are
         left as they are)."""
         A = self.A
-        A.data[:] = 0.0
-        fem.assemble_matrix(A, self.form)
+        if self.parts is None:
+            A.data[:] = 0.0
+            fem.assemble_matrix(A, self.form)
+        else:
+            current, lagged = self.parts
+            if self._kept is None:
+                A.data[:] = 0.0
+                fem.assemble_matrix(A, lagged)
+                self._kept = A.data.copy()
+            else:
+                A.data[:] = self._kept
+            if current is not None:
+                fem.assemble_matrix(A, current)
         A.scatter_reverse()
         J.setValuesCSR(
             self._indptr,
@@ -100,6 +126,10 @@ class CsrAssembly:
             A.data[: self._nnz],
             addv=PETSc.InsertMode.INSERT_VALUES,
         )
+
+    def refresh(self) -> None:
+        """Assemble the lagged part again at the next :meth:`insert`."""
+        self._kept = None
 
 
 class CoupledSystem:
@@ -112,6 +142,14 @@ class CoupledSystem:
         mip: mixed-integration-point tow tangent (see :mod:`..materials.tow`).
         extra_membrane_forms: callables ``(u, v) -> UFL form`` added to the membrane
             residual (contact, stabilisation), differentiated for the tangent.
+        lagged_tangent: one of :data:`LAGGED_TANGENTS`. ``"bending"``: the membrane
+            tangent's interior-facet integrals (the hinge bending) are assembled at the
+            first Jacobian of each Newton solve (:meth:`begin_solve`) and reused for the
+            solve's other iterations; the medium's, the tows', the contact's and the
+            inertia's parts are always current. The residual is always exact, so a
+            converged step solves the same equations to the same tolerance; only the
+            iterations on the way may differ (a modified Newton). ``"none"`` (default):
+            every part at every iteration.
     """
 
     def __init__(
@@ -123,8 +161,15 @@ class CoupledSystem:
         extra=(),
         tow_compression_ratio: float = 1.0,
         tow_slack_strain: float = 1e-5,
+        lagged_tangent: str = "none",
     ):
         from ..materials.tow import TowLaw
+
+        if lagged_tangent not in LAGGED_TANGENTS:
+            raise ValueError(
+                f"lagged_tangent = {lagged_tangent!r}: must be one of {LAGGED_TANGENTS}"
+            )
+        self.lagged_tangent = lagged_tangent
 
         self.preform = preform
         self.Vs = fem.functionspace(preform.membrane, ("Lagrange", 1, (3,)))
@@ -138,7 +183,9 @@ class CoupledSystem:
         for f in extra:
             Fs = Fs + f(self.u, v)
         self.Fs_form = fem.form(Fs, jit_options=JIT_OPTIONS)
-        self.Js_form = fem.form(ufl.derivative(Fs, self.u, du), jit_options=JIT_OPTIONS)
+        Js = ufl.derivative(Fs, self.u, du)
+        self.Js_form = fem.form(Js, jit_options=JIT_OPTIONS)
+        self._Js_parts = self._lagged_parts(Js, lagged_tangent)
         self.tow = TowLaw(
             preform.tows,
             self.u_t,
@@ -170,6 +217,25 @@ class CoupledSystem:
         self.nodal_terms: list = []
         self.counts = {"residual": 0, "jacobian": 0}
         self.timers = {"residual": 0.0, "jacobian": 0.0}  # seconds spent in assembly
+
+    def _lagged_parts(self, Js, how: str):
+        """(current, lagged) compiled forms of the membrane tangent for ``CsrAssembly``,
+        or None when nothing is lagged (``"bending"`` without interior-facet
+        integrals)."""
+        lagged = Js.integrals_by_type("interior_facet") if how == "bending" else ()
+        if not lagged:
+            return None
+        current = [i for i in Js.integrals() if i.integral_type() != "interior_facet"]
+        return (
+            fem.form(ufl.Form(current), jit_options=JIT_OPTIONS) if current else None,
+            fem.form(ufl.Form(lagged), jit_options=JIT_OPTIONS),
+        )
+
+    def begin_solve(self):
+        """A Newton solve starts: its first Jacobian assembles the lagged part of the
+        tangent afresh (``lagged_tangent``; nothing to do with ``"none"``)."""
+        if self._Js_csr is not None:
+            self._Js_csr.refresh()
 
     # -- Dirichlet conditions -------------------------------------------------------------
     def set_dirichlet(self, bcs: list[Dirichlet]):
@@ -247,7 +313,7 @@ class CoupledSystem:
         self.tow.update_tangent_force()
         J.zeroEntries()
         if self._Js_csr is None:
-            self._Js_csr = CsrAssembly(self.Js_form, J)
+            self._Js_csr = CsrAssembly(self.Js_form, J, self._Js_parts)
         self._Js_csr.insert(J)
         J.assemble()
         self.Jt.zeroEntries()

@@ -225,6 +225,30 @@ def test_a_drape_with_bending_stiffness_agrees_serial_and_parallel():
     assert abs(a.history[-1]["pole_half_angle"] - 45.0) < 0.5
 
 
+def test_a_lagged_bending_tangent_converges_to_the_same_drape():
+    """``solver.lagged_tangent = "bending"``: the hinge bending's tangent assembled once per
+    load-step attempt. The residual stays exact, so the drape at each output level is
+    the full tangent's to the Newton tolerance's reach (measured on this 0.1 in run:
+    the same 5 steps and 61 iterations, force, draw-in and shear equal to 9 digits;
+    compared at 1e-6 relative)."""
+    sets = {
+        "loading.max_penetration": "0.1",
+        "loading.output_levels": "[0.05]",
+        "medium.bending_stiffness": "1e-5",
+    }
+    out = {}
+    for how in ("none", "bending"):
+        run = Drape(_case(**sets, **{"solver.lagged_tangent": how}), MPI.COMM_WORLD)
+        outcome = run.run()
+        assert outcome.status == "completed", (how, outcome.reason)
+        out[how] = [r for r in outcome.history if r["penetration"] in (0.05, 0.1)]
+        assert [r["penetration"] for r in out[how]] == [0.05, 0.1]
+    for col in ("punch_force", "drawin_edge", "max_shear_angle"):
+        x = np.array([r[col] for r in out["none"]])
+        y = np.array([r[col] for r in out["bending"]])
+        np.testing.assert_allclose(y, x, rtol=1e-6, atol=1e-12, err_msg=col)
+
+
 def test_bending_stiffness_is_checked():
     """Negative: one line naming the field and its range."""
     from dolfinx_preform.exceptions import InputError

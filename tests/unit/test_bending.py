@@ -33,6 +33,19 @@ def _energy(bend, u):
     return u.function_space.mesh.comm.allreduce(fem.assemble_scalar(fem.form(bend.energy(u))))
 
 
+def _bent(system, a: float = 1.0):
+    """A bent state of ``system``'s blank (its solution vector), scaled by a."""
+    x = system.u.x.petsc_vec.duplicate()
+    n = system.Vs.dofmap.index_map.size_local
+    X = system.Vs.tabulate_dof_coordinates()[:n]
+    bent = np.stack(
+        [0.05 * X[:, 1] ** 2, -0.03 * X[:, 0] * X[:, 1], 0.2 * np.sin(2 * X[:, 0]) * X[:, 1]],
+        axis=1,
+    )
+    x.array[:] = a * bent.ravel()
+    return x
+
+
 @pytest.mark.parametrize("comm_name", ["self", "world"])
 def test_a_cylinder_along_the_grid_stores_half_D_kappa_squared(comm_name):
     """X = (x, y, 0) → (R sin(x/R), y, R(1 − cos(x/R))): the quads stay flat, each of the
@@ -79,13 +92,7 @@ def test_the_coupled_tangent_with_bending_is_consistent(comm):
     pm = build_checkerboard(SPEC, comm, ghost_facets=True)
     bend = HingeBending(pm.membrane, 1.0e-2)
     system = CoupledSystem(pm, TransitionMedium, TowSection(), mip=False, extra=[bend.residual])
-    x = system.u.x.petsc_vec.duplicate()
-    n = system.Vs.dofmap.index_map.size_local
-    X = system.Vs.tabulate_dof_coordinates()[:n]
-    x.array[:] = np.stack(
-        [0.05 * X[:, 1] ** 2, -0.03 * X[:, 0] * X[:, 1], 0.2 * np.sin(2 * X[:, 0]) * X[:, 1]],
-        axis=1,
-    ).ravel()
+    x = _bent(system)
     d = x.duplicate()
     d.array[:] = np.random.default_rng(comm.rank).standard_normal(d.array.size) * 1e-3
     rem, rates = taylor_rates(system, x, d)
@@ -163,3 +170,66 @@ def test_the_csr_assembly_translates_columns_into_a_wider_pattern(comm):
     J.axpy(-1.0, ref)
     assert J.norm(PETSc.NormType.INFINITY) <= 1e-13 * ref.norm(PETSc.NormType.INFINITY)
     assert ref.norm() > 0
+
+
+def test_a_lagged_bending_tangent_is_the_one_of_the_solves_first_iteration(comm):
+    """``lagged_tangent = "bending"``: after ``begin_solve`` the first Jacobian is the full
+    one; a later Jacobian of the same solve is the full one at its own state with the
+    bending's interior-facet part taken back to the first state; the next solve's first
+    Jacobian is the full one again. The residual does not lag. The lagged part is
+    assembled on its own here (``assemble_matrix``), so the matrices agree to rounding."""
+    import dolfinx.fem.petsc as fem_petsc
+    from petsc4py import PETSc
+
+    pm = build_checkerboard(SPEC, comm, ghost_facets=True)
+    systems = {}
+    for how in ("none", "bending"):
+        bend = HingeBending(pm.membrane, 1.0e-2)
+        systems[how] = CoupledSystem(
+            pm, TransitionMedium, TowSection(), extra=[bend.residual], lagged_tangent=how
+        )
+    lag, ref = systems["bending"], systems["none"]
+    part = lag._Js_parts[1]  # the lagged form, on lag's own state
+    x1, x2 = _bent(lag), _bent(lag, 1.7)
+
+    def jac(system, x):
+        system.jacobian(None, x, system.J, system.J)
+        return system.J.copy()
+
+    def lagged_part(x):
+        lag._set_state(x)
+        A = fem_petsc.assemble_matrix(part)
+        A.assemble()
+        return A
+
+    def close(A, B):
+        D = A.copy()
+        D.axpy(-1.0, B, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        return D.norm(PETSc.NormType.INFINITY) <= 1e-12 * B.norm(PETSc.NormType.INFINITY)
+
+    lag.begin_solve()
+    assert close(jac(lag, x1), jac(ref, x1))
+    later = jac(lag, x2)
+    expected = jac(ref, x2)
+    B1, B2 = lagged_part(x1), lagged_part(x2)
+    expected.axpy(1.0, B1, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+    expected.axpy(-1.0, B2, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+    assert close(later, expected)
+    assert not close(later, jac(ref, x2))  # the lag is seen: the states differ enough
+    lag.begin_solve()
+    assert close(jac(lag, x2), jac(ref, x2))
+    F_lag, F_ref = lag.F.duplicate(), ref.F.duplicate()
+    lag.residual(None, x2, F_lag)
+    ref.residual(None, x2, F_ref)
+    F_lag.axpy(-1.0, F_ref)
+    assert F_lag.norm() <= 1e-14 * F_ref.norm()
+
+
+def test_lagged_bending_without_bending_is_the_full_tangent():
+    """``"bending"`` on a system without interior-facet integrals lags nothing (the same
+    path as ``"none"``); an unknown choice is refused naming the argument."""
+    pm = build_checkerboard(SPEC, MPI.COMM_SELF)
+    system = CoupledSystem(pm, TransitionMedium, TowSection(), lagged_tangent="bending")
+    assert system._Js_parts is None
+    with pytest.raises(ValueError, match="lagged_tangent = 'membrane': must be one of"):
+        CoupledSystem(pm, TransitionMedium, TowSection(), lagged_tangent="membrane")

@@ -712,6 +712,7 @@ def test_drape_defaults_are_the_thesis_hemisphere_case():
         ("tools.stick_length", "0", "tools.stick_length"),
         ("tools.contact_smoothing", "-1e-4", "tools.contact_smoothing"),
         ("tools.contact_smoothing", "0.016", "tools.contact_smoothing"),  # a tow's thickness
+        ("solver.lagged_tangent", "shell", "solver.lagged_tangent"),
         ("tools.punch", "1", "tools.punch"),
     ],
 )
