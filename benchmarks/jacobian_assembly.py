@@ -16,7 +16,10 @@ assembled ``--repeat`` times each way:
 * the forms alone: the membrane's, the bending's, and an interior-facet form with a
   trivial kernel (what the insertion costs on its own), each both ways;
 * the whole system Jacobian (``CoupledSystem.jacobian``: tows, PᵀJ_tP, contact) and the
-  reduced one Newton factorises (Sᵀ J S).
+  reduced one Newton factorises (Sᵀ J S);
+* the system Jacobian with ``solver.lagged_tangent = "bending"``: at a solve's first
+  iteration (the bending assembled too) and at its later ones (the bending's kept
+  element sums reused).
 
 Reports the median ms per call on each rank's slowest, and the largest difference
 between the two matrices relative to their norm. Results merge into
@@ -139,6 +142,25 @@ def main():
         Jf.destroy()
     rows["system jacobian (CsrAssembly)"] = timed(
         comm, {"ms": lambda: s.jacobian(None, x, J, J)}, args.repeat
+    )
+    lag = Drape(
+        load_case(
+            "drape", overrides=[*SETUP, f"mesh.cell={cell!r}", "solver.lagged_tangent=bending"]
+        ),
+        comm,
+    ).system
+
+    def lag_first():
+        lag.begin_solve()
+        lag.jacobian(None, x, lag.J, lag.J)
+
+    rows["system jacobian, lagged bending"] = timed(
+        comm,
+        {
+            "first_iteration_ms": lag_first,
+            "later_iterations_ms": lambda: lag.jacobian(None, x, lag.J, lag.J),
+        },
+        args.repeat,
     )
     nw = run.newton
     if nw.reduction is not None:
