@@ -963,6 +963,12 @@ class DrapeSolverConfig(SolverConfig):
         "iteration) or 'bending' (the hinge bending); the medium, the tows, the contact "
         "and the inertia are always current",
     )
+    contact_step_limit: float = _real(
+        0.0,
+        "deepest a Newton update may take a node into a tool it does not touch yet, in: a "
+        "longer update is scaled back, all of it, to no less than a twentieth (0: off)",
+        ge=0,
+    )
     predictor: Literal["velocity", "none"] = Field(
         "velocity",
         description="initial guess of a load step after the first: 'velocity' moves every "

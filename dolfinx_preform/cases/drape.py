@@ -323,10 +323,19 @@ class Drape:
             newton_options(case.solver, reduced=self.reduction is not None),
             stall_iterations=case.solver.stall_iterations,
             reduction=self.reduction,
+            step_limiter=self._contact_step_limiter(),
         )
         self._make_measures()
 
     # -- set-up ---------------------------------------------------------------------------
+    def _contact_step_limiter(self):
+        """Newton's step limiter for ``solver.contact_step_limit`` (None when 0)."""
+        limit = self.case.solver.contact_step_limit
+        if limit == 0.0:
+            return None
+        contact, system = self.contact, self.system
+        return lambda x, dx: contact.step_scale(x.array_r, dx.array_r, system._load, limit)
+
     def _symmetry(self):
         X, c, h = self.nodes.X, self.center, self.spec.hx
         centre = np.flatnonzero(np.linalg.norm(X[:, :2] - c, axis=1) < 1e-9 * h)

@@ -201,6 +201,9 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         # why load steps were cut back, counted by reason (in this process: a restarted
         # run counts from its restart; the explicit solver has none)
         "rejected_steps": dict(outcome.rejections),
+        # Newton updates that solver.contact_step_limit scaled back (in this process; 0
+        # for the explicit solver)
+        "scaled_newton_updates": run.newton.scaled_updates,
         "wall_time": outcome.wall_time,
         "setup_time": setup_time,
         "time_assembling_residual": run.system.timers["residual"],

@@ -19,6 +19,13 @@ iterations with N = 4, the punch-force curve moved by 1.4 % (relative L2), as mu
 halving ``loading.max_step`` moves it (1.4 %). The test replaces PETSc's default one
 (:meth:`NewtonSolver._converged`, which keeps its absolute, relative, step and
 divergence tests); with N = 0 PETSc's own runs.
+
+**A step limiter** (``step_limiter``, off by default): a callable (x, Δx) → α that
+SNES's line search consults before each update (its pre-check): the update is scaled by
+α, clamped to [:data:`MIN_STEP_SCALE`, 1] and reduced over the ranks (the smallest
+wins). x and Δx are always the full system's vectors (with a reduction, S ũ and −S y).
+The drape limits how deep an update takes a node into a tool it does not touch yet
+(:meth:`~.nodal.PenaltyContact.step_scale`, ``solver.contact_step_limit``).
 """
 
 from __future__ import annotations
@@ -36,7 +43,14 @@ from .. import compat  # noqa: F401
 
 from petsc4py import PETSc  # isort: skip
 
-__all__ = ["DEFAULT_OPTIONS", "LINEAR_SOLVERS", "REDUCED_MUMPS", "NewtonResult", "NewtonSolver"]
+__all__ = [
+    "DEFAULT_OPTIONS",
+    "LINEAR_SOLVERS",
+    "MIN_STEP_SCALE",
+    "REDUCED_MUMPS",
+    "NewtonResult",
+    "NewtonSolver",
+]
 
 DEFAULT_OPTIONS: dict[str, object] = {
     "snes_type": "newtonls",
@@ -104,6 +118,11 @@ REDUCED_MUMPS: dict[str, object] = {
     **{k: None for k in DEFAULT_OPTIONS if k.startswith("redistribute_")},
 }
 
+#: The smallest factor a step limiter may scale a Newton update by (``step_limiter``):
+#: an update is never cut to less than a twentieth, so an attempt keeps moving (on the
+#: thesis drape the median factor was 0.2, the smallest ones hit this floor).
+MIN_STEP_SCALE = 0.05
+
 _counter = itertools.count()
 
 
@@ -138,6 +157,9 @@ class NewtonSolver:
             Sᵀ F(S ũ) = 0 with the Jacobian Sᵀ J S (the system's callbacks assemble F and
             J on the full vector); :meth:`solve` still takes and returns the full x,
             projected onto the subspace. None (default): the full system.
+        step_limiter: ``(x, dx) -> α`` on the full vectors (x the iterate, dx the
+            Newton update): each update is scaled by α clamped to [MIN_STEP_SCALE, 1]
+            (the smallest over the ranks); None (default): full updates.
     """
 
     def __init__(
@@ -147,6 +169,7 @@ class NewtonSolver:
         prefix: str | None = None,
         stall_iterations: int = 0,
         reduction=None,
+        step_limiter=None,
     ):
         if int(stall_iterations) != stall_iterations or stall_iterations < 0:
             raise ValueError(f"stall_iterations = {stall_iterations!r}: must be an integer >= 0")
@@ -169,6 +192,10 @@ class NewtonSolver:
         self._xr: PETSc.Vec | None = None  # ũ, and the full work vectors
         self._xfull: PETSc.Vec | None = None
         self._Ffull: PETSc.Vec | None = None
+        self.step_limiter = step_limiter
+        self._x_lim: PETSc.Vec | None = None  # the full x and dx of the step limiter
+        self._dx_lim: PETSc.Vec | None = None
+        self.scaled_updates = 0  # Newton updates the step limiter scaled down
         self._callback_error: str | None = None
         self._residuals: list[float] = []
         self._stalled = False
@@ -191,6 +218,8 @@ class NewtonSolver:
         snes.setFromOptions()
         snes.getKSP().setFromOptions()
         snes.setMonitor(lambda _s, _it, norm: self._residuals.append(float(norm)))
+        if self.step_limiter is not None:
+            snes.setLineSearchPreCheck(self._guarded(self._precheck))
         if self.stall_iterations:
             snes.setConvergenceTest(self._converged)
         return snes
@@ -285,6 +314,27 @@ class NewtonSolver:
         with contextlib.suppress(PETSc.Error):
             old.destroy()
 
+    def _precheck(self, x, y):
+        """SNES's line-search pre-check: the update is x − y; scale y by the step
+        limiter's α (see ``step_limiter``). Returns whether y changed. Collective."""
+        if self._x_lim is None:
+            full = self.system.u.x.petsc_vec
+            self._x_lim, self._dx_lim = full.duplicate(), full.duplicate()
+        xf, dx = self._x_lim, self._dx_lim
+        if self.reduction is None:
+            x.copy(xf)
+            y.copy(dx)
+        else:
+            self.reduction.expand(x, xf)
+            self.reduction.expand(y, dx)
+        dx.scale(-1.0)
+        alpha = self._comm.allreduce(float(self.step_limiter(xf, dx)), op=MPI.MIN)
+        if not alpha < 1.0:
+            return False
+        y.scale(max(alpha, MIN_STEP_SCALE))
+        self.scaled_updates += 1
+        return True
+
     def _guarded(self, callback):
         """``callback`` for SNES, keeping the message of a Python exception it raises:
         petsc4py turns that into a PETSc error (101 in 3.26, -1 in Debian's 3.22) and
@@ -330,7 +380,7 @@ class NewtonSolver:
 
     def destroy(self):
         self.snes.destroy()
-        for m in (self._Jr, self._xr, self._xfull, self._Ffull):
+        for m in (self._Jr, self._xr, self._xfull, self._Ffull, self._x_lim, self._dx_lim):
             if m is not None:
                 m.destroy()
         opts = PETSc.Options()

@@ -318,6 +318,29 @@ class PenaltyContact(_Term):
         K -= self.mu * (ka * dphi)[:, None, None] * (t[:, :, None] * n[:, None, :])
         return f, K
 
+    def step_scale(self, u: np.ndarray, du: np.ndarray, load: float, limit: float) -> float:
+        """The largest α ≤ 1 for which the update u + α du takes no owned node deeper
+        than ``limit`` (in) into a tool it does not touch now (g > δ/2: no contact force
+        and no contact tangent from that tool), the gap interpolated linearly between u
+        and u + du; 1 when the whole update keeps every such node within ``limit``.
+        Local to the rank (the caller reduces over ranks).
+
+        Why: Newton's tangent knows nothing of a tool that a node does not touch yet, so
+        an update can plunge the node deep into it (measured on the thesis drape: 8e-3 in
+        at the holder's rim in one iteration), and the next one pulls it back out again;
+        the attempt then cycles and is cut back."""
+        if not limit > 0.0:
+            raise ValueError(f"limit = {limit!r}: must be > 0 in")
+        x0 = self.nodes.positions(u)
+        x1 = x0 + du[: 3 * self.nodes.n_owned].reshape(-1, 3)
+        alpha = 1.0
+        for tool in self.tools:
+            g0, g1 = tool.gap(x0, load)[0], tool.gap(x1, load)[0]
+            sel = (g0 > 0.5 * self.smoothing) & (g1 < -limit)
+            if sel.any():  # g0 > −limit > g1: the crossing of −limit lies inside (0, 1)
+                alpha = min(alpha, float(np.min((g0[sel] + limit) / (g0[sel] - g1[sel]))))
+        return alpha
+
     def tool_force(self, u, load, tool) -> np.ndarray:
         """Total force (lbf, 3-vector summed over ranks) the membrane puts on ``tool``."""
         x = self.nodes.positions(u)

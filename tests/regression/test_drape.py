@@ -97,6 +97,7 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
     rejected = summary["rejected_steps"]
     assert sum(rejected.values()) == summary["attempts"] - summary["steps"]
     assert all(isinstance(k, str) and v > 0 for k, v in rejected.items())
+    assert summary["scaled_newton_updates"] == 0  # solver.contact_step_limit is off
     drawin = summary["drawin"]
     assert drawin["edge_midpoints"] == pytest.approx(hist["drawin_edge"][-1])
     assert drawin["corners_on_tows"] == pytest.approx(hist["drawin_corner_tow"][-1])
@@ -246,6 +247,28 @@ def test_a_lagged_bending_tangent_converges_to_the_same_drape():
     for col in ("punch_force", "drawin_edge", "max_shear_angle"):
         x = np.array([r[col] for r in out["none"]])
         y = np.array([r[col] for r in out["bending"]])
+        np.testing.assert_allclose(y, x, rtol=1e-6, atol=1e-12, err_msg=col)
+
+
+def test_a_contact_step_limit_converges_to_the_same_drape(reduced):
+    """``solver.contact_step_limit``: Newton updates that would take a node more than
+    1e-4 in into a tool it does not touch yet are scaled back. The equations are the
+    same, so the reduced drape converges to the same state (measured: 4 updates scaled,
+    148 against 149 iterations in the same 10 steps, force, draw-in and shear equal to 9
+    digits; compared at 1e-6 relative)."""
+    _run, plain, _X, _u = reduced
+    run = Drape(_case(**{"solver.contact_step_limit": "1e-4"}), MPI.COMM_WORLD)
+    limited = run.run()
+    assert limited.status == "completed", limited.reason
+    assert run.newton.scaled_updates > 0  # the limiter did act
+    for out in (plain, limited):
+        assert [r["penetration"] for r in out.history if r["penetration"] in (0.1, 0.2)] == [
+            0.1,
+            0.2,
+        ]
+    for col in ("punch_force", "drawin_edge", "max_shear_angle"):
+        x = np.array([r[col] for r in plain.history if r["penetration"] in (0.1, 0.2)])
+        y = np.array([r[col] for r in limited.history if r["penetration"] in (0.1, 0.2)])
         np.testing.assert_allclose(y, x, rtol=1e-6, atol=1e-12, err_msg=col)
 
 

@@ -713,6 +713,7 @@ def test_drape_defaults_are_the_thesis_hemisphere_case():
         ("tools.contact_smoothing", "-1e-4", "tools.contact_smoothing"),
         ("tools.contact_smoothing", "0.016", "tools.contact_smoothing"),  # a tow's thickness
         ("solver.lagged_tangent", "shell", "solver.lagged_tangent"),
+        ("solver.contact_step_limit", "-1e-4", "solver.contact_step_limit"),
         ("tools.punch", "1", "tools.punch"),
     ],
 )

@@ -1,6 +1,7 @@
 """The Newton wrapper on a one-unknown toy system whose Newton iteration is known in
 closed form: the stall test (``stall_iterations``), failures in the callbacks."""
 
+import itertools
 from types import SimpleNamespace
 
 import pytest
@@ -138,3 +139,54 @@ def test_a_solve_after_an_exception_inside_snes_still_works(call):
     assert not results[0].converged and "RuntimeError: once" in results[0].reason
     assert all(r.converged and r.iterations == results[1].iterations for r in results[1:])
     assert newton.rebuilds == 1
+
+
+class Linear:
+    """f(x) = x − 1 on the communicator's ranks (one unknown each): Newton's full update
+    lands on the root; an update scaled by α leaves the residual times 1 − α."""
+
+    def __init__(self, comm):
+        self.Vs = SimpleNamespace(mesh=SimpleNamespace(comm=comm))
+        self.F = PETSc.Vec().createMPI((1, PETSc.DECIDE), comm=comm)
+        self.J = PETSc.Mat().createAIJ(((1, None), (1, None)), nnz=1, comm=comm)
+        self.J.setUp()
+        self.u = SimpleNamespace(x=SimpleNamespace(petsc_vec=self.F))
+
+    def residual(self, _snes, x, F):
+        x.copy(F)
+        F.shift(-1.0)
+
+    def jacobian(self, _snes, x, J, _P):
+        r = J.getOwnershipRange()[0]
+        J.setValue(r, r, 1.0)
+        J.assemble()
+
+
+@pytest.mark.parametrize("alpha, expected", [(0.5, 0.5), (1e-3, 0.05), (2.0, 1.0)])
+def test_a_step_limiter_scales_every_update_by_its_smallest_factor(comm, alpha, expected):
+    """``step_limiter``: each update is scaled by the limiter's α, the smallest over the
+    ranks (rank 0 asks for ``alpha``, the others for more), clamped to
+    [MIN_STEP_SCALE, 1]: on f = x − 1 the residual falls by 1 − α an iteration. The
+    limiter sees the iterate and the update Δx = −y."""
+    from dolfinx_preform.solver.newton import MIN_STEP_SCALE
+
+    assert MIN_STEP_SCALE == 0.05
+    system = Linear(comm)
+    seen = []
+
+    def limiter(x, dx):
+        seen.append((x.getArray()[0], dx.getArray()[0]))
+        return alpha if comm.rank == 0 else 1.5 * alpha
+
+    newton = NewtonSolver(system, {"snes_max_it": 3}, step_limiter=limiter)
+    x = system.F.duplicate()
+    x.set(0.0)
+    try:
+        res = newton.solve(x)
+    finally:
+        newton.destroy()
+    r = res.residuals
+    ratios = [b / a for a, b in itertools.pairwise(r)]
+    assert ratios == pytest.approx([1 - expected] * len(ratios), abs=1e-12)
+    assert seen[0] == pytest.approx((0.0, 1.0))  # from x = 0 the update is +1
+    assert newton.scaled_updates == (len(seen) if expected < 1 else 0)

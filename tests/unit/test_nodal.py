@@ -382,3 +382,25 @@ def test_smoothed_contact_tangent_matches_finite_differences(law):
     assert (np.abs(g) < 0.5 * d).any() and (g < -0.5 * d).any()
     _f, K = contact.forces(u, 0.0)
     _assert_tangent_is_the_force_derivative(contact, block, u, K)
+
+
+def test_step_scale_stops_a_free_node_at_the_limit_and_leaves_touching_ones():
+    """``PenaltyContact.step_scale``: on a plane (gap linear along the update) α takes a
+    free node exactly to ``limit`` inside; a node within the rounding already (g < δ/2)
+    and a free node that stays within the limit do not cut the update; the deepest
+    plunge wins; a bad limit is refused."""
+    d, limit = 1e-4, 1e-3
+    block = _block(n=2)  # 4 nodes at z = 0
+    contact = PenaltyContact(block, [Plane((0, 0, -0.01))], 1e3, smoothing=d)
+    u = np.zeros(12)
+    u[2::3] = [0.0, 0.0, -0.01 + 0.4 * d, 0.0]  # node 2 touches (g = 0.4 δ < δ/2)
+    du = np.zeros(12)
+    du[2::3] = [-0.03, -0.0105, -0.05, 0.0]  # node 0 plunges 0.02 in, node 1 0.0005 in
+    alpha = contact.step_scale(u, du, 0.0, limit)
+    assert alpha == pytest.approx((0.01 + limit) / 0.03, rel=1e-12)  # node 0 to −limit
+    g_new = (block.positions(u + alpha * du)[:, 2] + 0.01)[0]
+    assert g_new == pytest.approx(-limit, rel=1e-9)
+    du[2] = 0.0  # without node 0: nothing plunges deeper than the limit
+    assert contact.step_scale(u, du, 0.0, limit) == 1.0
+    with pytest.raises(ValueError, match=r"limit = 0.0: must be > 0 in"):
+        contact.step_scale(u, du, 0.0, 0.0)
