@@ -7,6 +7,9 @@ penetration, in). For points ``x`` (n × 3 array, in) :meth:`Tool.gap` returns
 * ``n``   (n, 3)     ∇g, the outward unit normal of the nearest surface point;
 * ``H``   (n, 3, 3)  ∇²g, the surface curvature seen from x (for the consistent tangent).
 
+:meth:`Tool.distance` returns ``g`` alone, for callers that need no normal (the step
+limiter at every Newton iteration, the explicit solver at every time step).
+
 Every tool is exact where the contact acts (g ≤ 0 and a neighbourhood); a new shape is one
 small class with ``gap`` (see :class:`Plane` for the smallest one). Units: inch.
 """
@@ -32,6 +35,11 @@ class Tool:
 
     def gap(self, x: np.ndarray, load: float):  # pragma: no cover - interface
         raise NotImplementedError
+
+    def distance(self, x: np.ndarray, load: float) -> np.ndarray:
+        """The signed gap g alone (``gap``'s first value); a shape may override it with
+        a cheaper formula."""
+        return self.gap(x, load)[0]
 
 
 def _distance_to_point(x: np.ndarray, c: np.ndarray):
@@ -64,6 +72,10 @@ class Sphere(Tool):
     def gap(self, x, load):
         r, n, H = _distance_to_point(np.asarray(x, float), self.center_at(load))
         return r - self.radius, n, H
+
+    def distance(self, x, load):
+        with np.errstate(over="ignore", invalid="ignore"):
+            return np.linalg.norm(np.asarray(x, float) - self.center_at(load), axis=1) - self.radius
 
 
 @dataclass(frozen=True)
@@ -118,18 +130,33 @@ class HolderPlate(Tool):
         if self.side not in (1, -1):
             raise InputError("tools.holder.side", f"{self.side}: must be +1 or -1")
 
-    def gap(self, x, load):
-        x = np.asarray(x, float)
-        rho, a = self.edge_radius, self.half_opening
+    def _plan(self, x):
+        """The plan signed distance s to the opening's square and what it is made of."""
+        a = self.half_opening
         px = np.abs(x[:, 0] - self.center[0]) - a
         py = np.abs(x[:, 1] - self.center[1]) - a
-        sx = np.sign(x[:, 0] - self.center[0])
-        sy = np.sign(x[:, 1] - self.center[1])
-        # plan signed distance s to the opening's square and its gradient/Hessian (xy)
         ox, oy = np.maximum(px, 0.0), np.maximum(py, 0.0)
         outside = (px > 0.0) | (py > 0.0)
         s_out = np.hypot(ox, oy)
-        s = np.where(outside, s_out, np.maximum(px, py))
+        return px, py, ox, oy, outside, s_out, np.where(outside, s_out, np.maximum(px, py))
+
+    def distance(self, x, load):
+        x = np.asarray(x, float)
+        rho = self.edge_radius
+        s = self._plan(x)[-1]
+        dA = np.maximum(rho - s, 0.0)
+        hz = self.side * (x[:, 2] - self.z0)
+        dist = np.hypot(dA, np.maximum(rho - hz, 0.0))
+        # inside C = {s ≥ ρ} × {side·(z − z0) ≥ ρ}: minus the depth below its boundary
+        return np.where(dist > 0.0, dist, -np.minimum(s - rho, hz - rho)) - rho
+
+    def gap(self, x, load):
+        x = np.asarray(x, float)
+        rho = self.edge_radius
+        sx = np.sign(x[:, 0] - self.center[0])
+        sy = np.sign(x[:, 1] - self.center[1])
+        # plan signed distance s to the opening's square and its gradient/Hessian (xy)
+        px, py, ox, oy, outside, s_out, s = self._plan(x)
         gs = np.zeros((len(x), 3))
         Hs = np.zeros((len(x), 3, 3))
         so = np.maximum(s_out, 1e-300)

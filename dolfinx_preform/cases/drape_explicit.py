@@ -307,7 +307,7 @@ def _contact_step(drape: Drape, mass: LumpedMass, safety: float, u=None) -> floa
     c = drape.contact
     x = drape.nodes.positions(np.zeros(3 * n) if u is None else u)
     load = drape.system._load
-    gaps = np.array([tool.gap(x, load)[0] for tool in c.tools]).reshape(len(c.tools), n)
+    gaps = np.array([tool.distance(x, load) for tool in c.tools]).reshape(len(c.tools), n)
     # touching: within the penalty's rounding (tools.contact_smoothing δ: force from g < δ/2)
     touch = (gaps < 0.5 * c.smoothing).sum(axis=0).max(initial=0)
     local = np.array([touch, max(-gaps.min(initial=0.0), 0.5 * c.smoothing)], dtype=float)

@@ -335,7 +335,7 @@ class PenaltyContact(_Term):
         x1 = x0 + du[: 3 * self.nodes.n_owned].reshape(-1, 3)
         alpha = 1.0
         for tool in self.tools:
-            g0, g1 = tool.gap(x0, load)[0], tool.gap(x1, load)[0]
+            g0, g1 = tool.distance(x0, load), tool.distance(x1, load)
             sel = (g0 > 0.5 * self.smoothing) & (g1 < -limit)
             if sel.any():  # g0 > −limit > g1: the crossing of −limit lies inside (0, 1)
                 alpha = min(alpha, float(np.min((g0[sel] + limit) / (g0[sel] - g1[sel]))))

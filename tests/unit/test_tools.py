@@ -101,6 +101,30 @@ def test_sphere_and_plane_match_finite_differences():
         assert eg < 1e-7 and eh < 1e-4
 
 
+@given(
+    st.lists(
+        st.tuples(st.floats(-4.5, 4.5), st.floats(-4.5, 4.5), st.floats(-0.5, 0.5)),
+        min_size=1,
+        max_size=20,
+    ),
+    st.sampled_from([1, -1]),
+    st.floats(-1.0, 3.0),
+)
+def test_distance_is_the_gap_without_its_derivatives(points, side, load):
+    """``Tool.distance`` (the cheap formula the step limiter and the explicit solver use)
+    is ``gap``'s g, bit for bit or to rounding, anywhere: outside the plates, on their
+    rounded edge, deep inside them (z up to 0.5 in into a plate), around the sphere."""
+    x = np.array(points)
+    for tool in (
+        HolderPlate(3.0, 5.0, side=side, z0=0.01 * side, edge_radius=RHO),
+        Sphere(2.0, (0.0, 0.0, -2.0)),
+        Plane((0, 0, 1.0), (1, 1, 1)),
+    ):
+        np.testing.assert_allclose(
+            tool.distance(x, load), tool.gap(x, load)[0], rtol=0, atol=1e-14, err_msg=tool.name
+        )
+
+
 @pytest.mark.parametrize(
     "make, field",
     [
