@@ -33,15 +33,22 @@ class Cubic:
         J.assemble()
 
 
-def _solve(x0, stall, max_it=20):
-    system = Cubic()
-    newton = NewtonSolver(system, {"snes_max_it": max_it}, stall_iterations=stall)
+def _solve_once(newton, system, x0):
+    """One solve of ``system`` from x = ``x0``; the solver destroyed after it. Returns the
+    result and the final x."""
     x = system.F.duplicate()
     x.set(x0)
     try:
         return newton.solve(x), x.getArray()[0]
     finally:
         newton.destroy()
+
+
+def _solve(x0, stall, max_it=20):
+    system = Cubic()
+    return _solve_once(
+        NewtonSolver(system, {"snes_max_it": max_it}, stall_iterations=stall), system, x0
+    )
 
 
 def test_a_cycling_newton_runs_to_its_limit_without_the_stall_test():
@@ -96,13 +103,7 @@ def test_an_exception_in_a_callback_is_named_in_the_reason():
             raise FloatingPointError("a node left the tool's domain")
 
     system = Broken()
-    newton = NewtonSolver(system)
-    x = system.F.duplicate()
-    x.set(0.0)
-    try:
-        res = newton.solve(x)
-    finally:
-        newton.destroy()
+    res, _x = _solve_once(NewtonSolver(system), system, 0.0)
     assert not res.converged
     # the code is 101 (PETSC_ERR_PYTHON) with petsc4py 3.26, -1 with Debian's 3.22
     assert res.reason.startswith("PETSc error ")
@@ -179,12 +180,7 @@ def test_a_step_limiter_scales_every_update_by_its_smallest_factor(comm, alpha, 
         return alpha if comm.rank == 0 else 1.5 * alpha
 
     newton = NewtonSolver(system, {"snes_max_it": 3}, step_limiter=limiter)
-    x = system.F.duplicate()
-    x.set(0.0)
-    try:
-        res = newton.solve(x)
-    finally:
-        newton.destroy()
+    res, _x = _solve_once(newton, system, 0.0)
     r = res.residuals
     ratios = [b / a for a, b in itertools.pairwise(r)]
     assert ratios == pytest.approx([1 - expected] * len(ratios), abs=1e-12)
