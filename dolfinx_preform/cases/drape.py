@@ -333,8 +333,7 @@ class Drape:
         limit = self.case.solver.contact_step_limit
         if limit == 0.0:
             return None
-        contact, system = self.contact, self.system
-        return lambda x, dx: contact.step_scale(x.array_r, dx.array_r, system._load, limit)
+        return lambda x, dx: self.contact.step_scale(x.array_r, dx.array_r, self._load, limit)
 
     def _symmetry(self):
         X, c, h = self.nodes.X, self.center, self.spec.hx

@@ -328,7 +328,16 @@ class NewtonSolver:
             self.reduction.expand(x, xf)
             self.reduction.expand(y, dx)
         dx.scale(-1.0)
-        alpha = self._comm.allreduce(float(self.step_limiter(xf, dx)), op=MPI.MIN)
+        error = None
+        try:
+            alpha = float(self.step_limiter(xf, dx))
+        except Exception as exc:  # every rank must reach the reduction, or they hang
+            error, alpha = exc, -np.inf
+        alpha = self._comm.allreduce(alpha, op=MPI.MIN)
+        if error is not None:
+            raise error
+        if alpha == -np.inf:
+            raise RuntimeError("the step limiter failed on another rank")
         if not alpha < 1.0:
             return False
         y.scale(max(alpha, MIN_STEP_SCALE))

@@ -323,7 +323,11 @@ class PenaltyContact(_Term):
         than ``limit`` (in) into a tool it does not touch now (g > δ/2: no contact force
         and no contact tangent from that tool), the gap interpolated linearly between u
         and u + du; 1 when the whole update keeps every such node within ``limit``.
-        Local to the rank (the caller reduces over ranks).
+        Local to the rank (the caller reduces over ranks). The interpolation is exact on
+        a plane; on a convex curved face (the sphere, the holder's rounded rim of radius
+        ρ) a node moving a tangential t along it may end deeper by about t²/2ρ (5e-3 in
+        on the 0.1 in rim: 1.2e-4 in), so the limit holds to first order there. A gap
+        that is not finite at u (a diverging iterate) limits nothing.
 
         Why: Newton's tangent knows nothing of a tool that a node does not touch yet, so
         an update can plunge the node deep into it (measured on the thesis drape: 8e-3 in
@@ -336,7 +340,7 @@ class PenaltyContact(_Term):
         alpha = 1.0
         for tool in self.tools:
             g0, g1 = tool.distance(x0, load), tool.distance(x1, load)
-            sel = (g0 > 0.5 * self.smoothing) & (g1 < -limit)
+            sel = (g0 > 0.5 * self.smoothing) & np.isfinite(g0) & (g1 < -limit)
             if sel.any():  # g0 > −limit > g1: the crossing of −limit lies inside (0, 1)
                 alpha = min(alpha, float(np.min((g0[sel] + limit) / (g0[sel] - g1[sel]))))
         return alpha

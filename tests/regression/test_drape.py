@@ -255,7 +255,10 @@ def test_a_contact_step_limit_converges_to_the_same_drape(reduced):
     1e-4 in into a tool it does not touch yet are scaled back. The equations are the
     same, so the reduced drape converges to the same state (measured: 4 updates scaled,
     148 against 149 iterations in the same 10 steps, force, draw-in and shear equal to 9
-    digits; compared at 1e-6 relative)."""
+    digits; compared at 1e-6 relative). Not with ``solver.impose_symmetry``: on this
+    blank the plunging updates are asymmetric ones, and eliminated the deepest update
+    takes a free node 1e-9 in into a tool, so the limiter never acts (the reduced path
+    is tested on a toy in tests/unit/test_newton.py)."""
     _run, plain, _X, _u = reduced
     run = Drape(_case(**{"solver.contact_step_limit": "1e-4"}), MPI.COMM_WORLD)
     limited = run.run()

@@ -4,6 +4,7 @@ closed form: the stall test (``stall_iterations``), failures in the callbacks.""
 import itertools
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 from mpi4py import MPI
 
@@ -143,13 +144,13 @@ def test_a_solve_after_an_exception_inside_snes_still_works(call):
 
 
 class Linear:
-    """f(x) = x − 1 on the communicator's ranks (one unknown each): Newton's full update
-    lands on the root; an update scaled by α leaves the residual times 1 − α."""
+    """f(x) = x − 1 on the communicator's ranks (``n`` unknowns each): Newton's full
+    update lands on the root; an update scaled by α leaves the residual times 1 − α."""
 
-    def __init__(self, comm):
+    def __init__(self, comm, n=1):
         self.Vs = SimpleNamespace(mesh=SimpleNamespace(comm=comm))
-        self.F = PETSc.Vec().createMPI((1, PETSc.DECIDE), comm=comm)
-        self.J = PETSc.Mat().createAIJ(((1, None), (1, None)), nnz=1, comm=comm)
+        self.F = PETSc.Vec().createMPI((n, PETSc.DECIDE), comm=comm)
+        self.J = PETSc.Mat().createAIJ(((n, None), (n, None)), nnz=1, comm=comm)
         self.J.setUp()
         self.u = SimpleNamespace(x=SimpleNamespace(petsc_vec=self.F))
 
@@ -158,8 +159,9 @@ class Linear:
         F.shift(-1.0)
 
     def jacobian(self, _snes, x, J, _P):
-        r = J.getOwnershipRange()[0]
-        J.setValue(r, r, 1.0)
+        lo, hi = J.getOwnershipRange()
+        for r in range(lo, hi):
+            J.setValue(r, r, 1.0)
         J.assemble()
 
 
@@ -186,3 +188,56 @@ def test_a_step_limiter_scales_every_update_by_its_smallest_factor(comm, alpha, 
     assert ratios == pytest.approx([1 - expected] * len(ratios), abs=1e-12)
     assert seen[0] == pytest.approx((0.0, 1.0))  # from x = 0 the update is +1
     assert newton.scaled_updates == (len(seen) if expected < 1 else 0)
+
+
+def test_a_step_limiter_that_raises_on_one_rank_fails_the_solve_on_every_rank(comm):
+    """The limiter's factor is reduced over the ranks inside SNES's callback: a limiter
+    that raises on rank 0 only must not leave the other ranks waiting in the reduction.
+    Every rank's solve fails, rank 0's naming the limiter's error."""
+    system = Linear(comm)
+
+    def limiter(_x, _dx):
+        if comm.rank == 0:
+            raise ValueError("limit = 0: must be > 0 in")
+        return 1.0
+
+    res, _x = _solve_once(NewtonSolver(system, step_limiter=limiter), system, 0.0)
+    assert not res.converged
+    if comm.rank == 0:
+        assert res.reason.endswith("(ValueError: limit = 0: must be > 0 in)")
+    else:
+        assert "the step limiter failed on another rank" in res.reason
+
+
+def test_a_step_limiter_sees_the_full_iterate_and_update_of_a_reduced_newton(comm):
+    """With a reduction u = S ũ Newton iterates on ũ, and the limiter must see the full
+    system's x = S ũ and Δx = −S y. Two nodes per rank tied to each other (u_a = u_b, so
+    6 unknowns become 3 per rank), f = x − 1 (whose root 1 lies in the subspace): from 0
+    the limiter sees x = 0 and Δx = 1 in all 6 entries, and halving every update leaves
+    the residual halved each iteration."""
+    from dolfinx_preform.solver.newton import REDUCED_MUMPS
+    from dolfinx_preform.solver.reduction import Reduction
+
+    size = comm.size
+    pairs = np.array([(2 * r, 2 * r + 1) for r in range(size)])
+    reduction = Reduction(comm, [2] * size, pairs, np.repeat(np.eye(3)[None], size, axis=0))
+    system = Linear(comm, n=6)
+    seen = []
+
+    def limiter(x, dx):
+        seen.append((x.getArray().copy(), dx.getArray().copy()))
+        return 0.5
+
+    newton = NewtonSolver(
+        system, {**REDUCED_MUMPS, "snes_max_it": 3}, reduction=reduction, step_limiter=limiter
+    )
+    try:
+        res, _x = _solve_once(newton, system, 0.0)
+    finally:
+        reduction.destroy()
+    assert len(seen) == 3
+    np.testing.assert_allclose(seen[0][0], 0.0, atol=1e-15)
+    np.testing.assert_allclose(seen[0][1], 1.0, rtol=1e-14)
+    np.testing.assert_allclose(seen[1][0], 0.5, rtol=1e-14)  # the halved first update
+    r = res.residuals
+    assert [b / a for a, b in itertools.pairwise(r)] == pytest.approx([0.5] * 3, abs=1e-12)

@@ -118,7 +118,7 @@ def test_distance_is_the_gap_without_its_derivatives(points, side, load):
     for tool in (
         HolderPlate(3.0, 5.0, side=side, z0=0.01 * side, edge_radius=RHO),
         Sphere(2.0, (0.0, 0.0, -2.0)),
-        Plane((0, 0, 1.0), (1, 1, 1)),
+        Plane((0, 0, 1.0), (1, 1, 1)),  # Tool's fallback: gap's g itself
     ):
         np.testing.assert_allclose(
             tool.distance(x, load), tool.gap(x, load)[0], rtol=0, atol=1e-14, err_msg=tool.name
