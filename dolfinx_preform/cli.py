@@ -326,6 +326,32 @@ def main(argv: list[str] | None = None) -> int:
         if rank == 0:
             print(f"preform: error: {e}", file=sys.stderr, flush=True)
         return 2
+    except TimeoutError as e:
+        line = _jit_lock_message(str(e))
+        if line is None:
+            raise
+        rank, _ = _rank0()
+        if rank == 0:
+            print(f"preform: error: {line}", file=sys.stderr, flush=True)
+        return 1
+
+
+def _jit_lock_message(text: str) -> str | None:
+    """One line for FFCx's JIT time-out, or None for another time-out. FFCx marks a form
+    being compiled by its empty C file in the cache and waits for the compile to finish;
+    a run killed while compiling (Ctrl-C in the first minutes of a first run) leaves
+    the file, and every later run that needs the form waits, then fails."""
+    import re
+
+    if "JIT compilation timed out" not in text:
+        return None
+    m = re.search(r"remove (\S+?\.c)\b", text)
+    where = m.group(1) if m else "the stale .c file in the FFCx cache (~/.cache/fenics)"
+    return (
+        "the form compiler waited in vain for a form another run began to compile (a "
+        f"run interrupted while compiling leaves it half done): remove {where} if no other "
+        "run is compiling now, then run again"
+    )
 
 
 def entry() -> None:  # pragma: no cover - the console script

@@ -3,6 +3,7 @@
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -180,3 +181,40 @@ def test_console_script_bad_input_has_no_traceback(tmp_path):
     ]
     r = subprocess.run([str(exe), "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "mesh" in r.stdout and "jamming-angle" in r.stdout
+
+
+@serial_only()
+def test_a_form_left_half_compiled_by_a_killed_run_is_one_line_exit_1(
+    tmp_path, monkeypatch, capsys
+):
+    """FFCx marks a form being compiled by its empty C file in the cache; a run killed
+    while compiling leaves it, and the next run that needs the form times out (a CI
+    run here did, after an earlier one was killed). The command says so in one line,
+    naming the file, with exit 1; another time-out is not hidden. The error is FFCx's
+    own, raised by its cache lookup on a stale file (1 s time-out)."""
+    from ffcx.codegeneration.jit import get_cached_module
+
+    import dolfinx_preform.cli as cli
+
+    (tmp_path / "libffcx_forms_stale.c").touch()
+    try:
+        get_cached_module("libffcx_forms_stale", [], tmp_path, 1)
+    except TimeoutError as e:
+        ffcx_error = e
+
+    def parser_raising(error):
+        def run(_args):
+            raise error
+
+        return lambda: SimpleNamespace(parse_args=lambda _argv: SimpleNamespace(func=run))
+
+    monkeypatch.setattr(cli, "_parser", parser_raising(ffcx_error))
+    rc, _, err = _run(["run", "drape"], capsys)
+    assert rc == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("preform: error: the form compiler waited in vain")
+    assert str(tmp_path / "libffcx_forms_stale.c") in lines[0]
+    monkeypatch.setattr(cli, "_parser", parser_raising(TimeoutError("a socket")))
+    with pytest.raises(TimeoutError, match="a socket"):
+        main(["run", "drape"])
