@@ -30,8 +30,11 @@ import dolfinx.fem.petsc as fem_petsc  # isort: skip
 __all__ = ["JIT_OPTIONS", "LAGGED_TANGENTS", "CoupledSystem", "CsrAssembly", "Dirichlet"]
 
 #: C compiler flags of the membrane kernels (the Hencky strain's derivatives make them the
-#: costliest part of a Newton iteration).
-JIT_OPTIONS = {"cffi_extra_compile_args": ["-O3", "-march=native"]}
+#: costliest part of a Newton iteration), and how long a run waits for another process
+#: compiling the same kernel (FFCx's lock in the cache; DOLFINx's default 10 s is about
+#: what the drape's shell Jacobian takes to compile on a loaded 2-core machine: 7.5 s
+#: measured, a CI run alongside, so two first runs side by side could fail on it).
+JIT_OPTIONS = {"cffi_extra_compile_args": ["-O3", "-march=native"], "timeout": 120}
 
 #: Which part of the membrane tangent a Newton solve assembles once, at its first
 #: iteration, and reuses for its others (:class:`CoupledSystem`, ``lagged_tangent``):
