@@ -317,14 +317,17 @@ class NewtonSolver:
     def _precheck(self, x, y):
         """SNES's line-search pre-check: the update is x − y; scale y by the step
         limiter's α (see ``step_limiter``). Returns whether y changed. Collective."""
-        if self._x_lim is None:
+        if self._dx_lim is None:
             full = self.system.u.x.petsc_vec
-            self._x_lim, self._dx_lim = full.duplicate(), full.duplicate()
-        xf, dx = self._x_lim, self._dx_lim
-        if self.reduction is None:
-            x.copy(xf)
+            self._dx_lim = full.duplicate()
+            if self.reduction is not None:
+                self._x_lim = full.duplicate()
+        dx = self._dx_lim
+        if self.reduction is None:  # x is the full iterate already
+            xf = x
             y.copy(dx)
         else:
+            xf = self._x_lim
             self.reduction.expand(x, xf)
             self.reduction.expand(y, dx)
         dx.scale(-1.0)

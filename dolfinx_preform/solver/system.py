@@ -80,7 +80,7 @@ class CsrAssembly:
     :meth:`refresh` (or the first of all) and its element sums are kept; every insert
     then starts from them and adds ``current`` (the kept values are the unscattered
     ones, so the one reverse scatter sums both). Used for a modified Newton whose
-    soft parts (the bending, the membrane) are assembled once per load-step attempt
+    soft part (the hinge bending) is assembled once per load-step attempt
     (:class:`CoupledSystem`, ``lagged_tangent``).
     """
 
