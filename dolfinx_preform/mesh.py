@@ -38,6 +38,11 @@ from dolfinx.mesh import MeshTags, meshtags_from_entities  # isort: skip
 
 __all__ = ["PreformMesh", "load_preform", "read_gmsh_arrays"]
 
+#: The environment variable that sets PT-SCOTCH's thread count (SCOTCH 7); the meshes are
+#: partitioned with one thread, so that a partition is the same on every run
+#: (:func:`load_preform`).
+SCOTCH_THREADS = "SCOTCH_PTHREAD_NUMBER"
+
 _GMSH_QUAD = 3
 _GMSH_LINE = 1
 
@@ -255,6 +260,13 @@ def load_preform(
         lines = np.empty((0, 2), np.int64)
     num_nodes, groups = comm.bcast(meta, root=rank)
 
+    # PT-SCOTCH, DOLFINx's partitioner on both stacks, runs threads unless told otherwise;
+    # Debian's build (DOLFINx 0.9) then does not always return the same partition: 14 of
+    # 240 builds of the reduced drape's blank at two ranks swapped the ranks' halves
+    # (measured), so two runs of one case parted in the last digits and could take other
+    # step paths. One thread: 240 of 240 the same (also when set after DOLFINx's import;
+    # SCOTCH reads it at each call). A value the user set is kept.
+    os.environ.setdefault(SCOTCH_THREADS, "1")
     partitioner = None
     if ghost_facets and comm.size > 1:
         partitioner = compat.shared_facet_partitioner()

@@ -32,7 +32,6 @@ from mpi4py import MPI
 from dolfinx_preform.cases.runner import run_case
 from dolfinx_preform.checkpoint import CHECKPOINT_DIR
 from dolfinx_preform.cli import main
-from dolfinx_preform.compat import DOLFINX_VERSION
 from dolfinx_preform.config import load_case
 from dolfinx_preform.results import read_history
 
@@ -363,9 +362,13 @@ SYMMETRIC = [
 def test_drape_restart_with_the_symmetry_eliminated_is_bit_for_bit(shared_tmp, capsys, comm):
     """On the reduced system u = S ũ every rank factorises with sequential MUMPS
     (``REDUCED_MUMPS``): stopped after step 8 and restarted from its checkpoint of step
-    6, the run repeats the uninterrupted history bit for bit serially, and at two ranks
-    on DOLFINx 0.11 (parallel MUMPS on the reduced matrix parted two identical two-rank
-    runs in the last digits: measured); on DOLFINx 0.9 at two ranks within 1e-10."""
+    6, the run repeats the uninterrupted history bit for bit, serially and at two ranks
+    on both DOLFINx stacks (parallel MUMPS on the reduced matrix parted two identical
+    two-rank runs in the last digits: measured). At two ranks this needs the mesh
+    partitioned the same way on every run (:data:`~dolfinx_preform.mesh.SCOTCH_THREADS`):
+    with PT-SCOTCH's threads, Debian's DOLFINx 0.9 once in about 17 builds swapped the
+    ranks' halves (measured), and one CI run's uninterrupted drape then took 13 steps
+    where the restarted one took 12."""
     case = load_case("drape", overrides=SYMMETRIC)
     full, full_dir = run_case(case, shared_tmp / "sym-full", comm)
     assert full.status == "completed"
@@ -379,18 +382,9 @@ def test_drape_restart_with_the_symmetry_eliminated_is_bit_for_bit(shared_tmp, c
     comm.barrier()
     a, b = read_history(full_dir / "history.csv"), read_history(stopped / "history.csv")
     assert list(a) == list(b) and len(a["step"]) == len(b["step"]) == full.steps
-    # bit for bit serially and on DOLFINx 0.11 at two ranks (measured); on Debian's
-    # DOLFINx 0.9 / PETSc 3.22 at two ranks the restarted punch force parted by 8.4e-11
-    # relative (measured), within the issue's 1e-10 for restarts on several ranks
-    exact = comm.size == 1 or DOLFINX_VERSION >= (0, 10)
     for col in a:
-        if col == "wall_time":
-            continue
-        if exact:
+        if col != "wall_time":  # seconds: not reproducible
             np.testing.assert_array_equal(np.asarray(b[col]), np.asarray(a[col]), err_msg=col)
-        else:
-            atol = 1e-14 if col == "max_tow_strain" or col.startswith("drawin") else 0.0
-            np.testing.assert_allclose(b[col], a[col], rtol=1e-10, atol=atol, err_msg=col)
     summary = json.loads((stopped / "summary.json").read_text())
     assert summary["restarted_from_step"] == 6
     assert summary["symmetry_errors"]["diagonal_mirror"] < 1e-14

@@ -16,11 +16,15 @@ speed, 10 history rows, a checkpoint every 2 rows, stopped by an exception from
   5.5e-6 in (measured; the test asserts > 1e-6) and the positions they were committed
   at. Leaving either out of the restore fails the bit-for-bit comparison (checked).
 
-Measured: the restarted histories and energy traces equal the uninterrupted ones bit for
-bit, serially and under ``mpiexec -n 2`` (no linear solve that depends on the partition
-history; the selective mass's Cholesky solve is the same factorisation of the same
-matrix). The two-rank comparison is to 1e-10 relative, the issue's bound; a checkpoint
-of one number of ranks restarted on another is compared to the project's 1e-8.
+The restarted histories and energy traces must equal the uninterrupted ones bit for bit,
+serially and under ``mpiexec -n 2``, on both DOLFINx stacks: there is no linear solve
+that depends on the partition history (the selective mass's Cholesky solve is the same
+factorisation of the same matrix), and the mesh is partitioned the same way on every
+run (PT-SCOTCH with one thread, :data:`~dolfinx_preform.mesh.SCOTCH_THREADS`; with
+threads, Debian's DOLFINx 0.9 at two ranks once in about 17 builds swapped the ranks'
+halves, and the friction variant's internal energy then parted by 1.1e-10 relative in a
+CI run). A checkpoint of one number of ranks restarted on another is compared to the
+project's 1e-8.
 """
 
 import json
@@ -88,25 +92,14 @@ def _args(sets):
     return [a for s in sets for a in ("--set", s)]
 
 
-def _compare(full, restarted, *, exact, rtol=1e-10):
+def _compare(full, restarted):
+    """Bit for bit, every column but the wall time."""
     assert list(full) == list(restarted)
     first = next(iter(full))
     assert len(full[first]) == len(restarted[first]) > 0
     for col in full:
-        if col == "wall_time":  # seconds: not reproducible
-            continue
-        a, b = np.asarray(full[col]), np.asarray(restarted[col])
-        if exact:
-            np.testing.assert_array_equal(b, a, err_msg=col)
-        else:
-            # the tow strain (l² − L²) / 2L² of ~1e-7 is a difference of O(1) numbers: its
-            # rounding floor is absolute, a few ulp of 1 (measured at np=2 on DOLFINx 0.9:
-            # 2.2e-16 apart, 3.6e-10 relative), so it gets an absolute floor of 1e-14; so do
-            # the draw-ins, differences of positions of up to 8 in (the friction variant's
-            # ~1e-9 in draw-in: 1.1e-15 in apart at np=2 on DOLFINx 0.9, 1.6e-5 relative)
-            floor = col == "max_tow_strain" or col.startswith("drawin")
-            atol = 1e-14 if floor else 1e-300
-            np.testing.assert_allclose(b, a, rtol=rtol, atol=atol, err_msg=col)
+        if col != "wall_time":  # seconds: not reproducible
+            np.testing.assert_array_equal(restarted[col], full[col], err_msg=col)
 
 
 @pytest.fixture(scope="module", params=sorted(VARIANTS))
@@ -154,7 +147,7 @@ def test_explicit_drape_restart_reproduces_the_uninterrupted_history(runs, capsy
     comm.barrier()
     for f in ("history.csv", "energy.csv"):
         a, b = read_history(full_dir / f), read_history(stopped / f)
-        _compare(a, b, exact=comm.size == 1)  # measured: bit for bit at 2 ranks as well
+        _compare(a, b)
     energy = read_history(stopped / "energy.csv")
     assert list(energy) == DRAPE_ENERGY_COLUMNS
     assert np.all(np.diff(energy["time"]) > 0)  # no duplicate row
@@ -302,4 +295,4 @@ def test_explicit_drape_killed_with_kill_9_then_restarted(tmp_path, capsys):
     r = subprocess.run([*cmd, "--restart"], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     for f in ("history.csv", "energy.csv"):
-        _compare(read_history(full_dir / f), read_history(out / f), exact=True)
+        _compare(read_history(full_dir / f), read_history(out / f))

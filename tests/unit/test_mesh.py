@@ -1,11 +1,13 @@
 """Loading a preform into DOLFINx: two meshes over one node set (serial and MPI)."""
 
+import os
+
 import numpy as np
 import pytest
 
 from dolfinx_preform import compat, tags
 from dolfinx_preform.exceptions import InputError
-from dolfinx_preform.mesh import load_preform
+from dolfinx_preform.mesh import SCOTCH_THREADS, load_preform
 
 
 def _global_count(comm, local):
@@ -92,6 +94,29 @@ def test_shared_node_set(msh_file, comm):
     assert set(t) <= set(m)
     assert len(m) - len(t) == 2  # the two corners on no tow
     assert all(t[k] == m[k] for k in t)
+
+
+def test_the_partition_is_the_same_on_every_build(msh_file, comm, monkeypatch):
+    """PT-SCOTCH partitions with one thread (the variable set unless the user set it),
+    and then every build of one preform gives each rank the same cells in the same order.
+    With threads, Debian's DOLFINx 0.9 at two ranks swapped the ranks' halves in 14 of
+    240 builds of the reduced drape's blank (measured); this test's 32 builds of that
+    blank, with the variable left unset, failed 4 of 8 runs there (measured)."""
+    monkeypatch.delenv(SCOTCH_THREADS, raising=False)
+    path = msh_file(8.0, 8.0, 0.5)  # the reduced drape's blank
+    cells = []
+    for ghosts in [True, False] * 16:
+        pm = load_preform(path, comm, ghost_facets=ghosts)
+        assert os.environ[SCOTCH_THREADS] == "1"
+        m = pm.membrane
+        cells.append((ghosts, m.topology.original_cell_index.copy(), m.geometry.x.copy()))
+    for ghosts, c, x in cells[2:]:
+        c0, x0 = cells[0 if ghosts else 1][1:]
+        np.testing.assert_array_equal(c, c0)
+        np.testing.assert_array_equal(x, x0)
+    monkeypatch.setenv(SCOTCH_THREADS, "2")  # the user's choice is kept
+    load_preform(path, comm)
+    assert os.environ[SCOTCH_THREADS] == "2"
 
 
 def test_missing_file(comm, shared_tmp):
