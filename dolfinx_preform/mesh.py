@@ -264,8 +264,9 @@ def load_preform(
     # Debian's build (DOLFINx 0.9) then does not always return the same partition: 14 of
     # 240 builds of the reduced drape's blank at two ranks swapped the ranks' halves
     # (measured), so two runs of one case parted in the last digits and could take other
-    # step paths. One thread: 240 of 240 the same (set here, after DOLFINx's import and
-    # before the first partition: measured). A value the user set is kept.
+    # step paths. One thread: 240 of 240 the same, set here after DOLFINx's import, and
+    # after three partitions with threads in the same process (SCOTCH reads it at each
+    # call: measured). A value the user set is kept.
     os.environ.setdefault(SCOTCH_THREADS, "1")
     partitioner = None
     if ghost_facets and comm.size > 1:
