@@ -38,6 +38,7 @@ HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "drape_stalls.json"
 TOUCH = 0.02  # in: a node this close to a tool's surface is on it
 TOP = 8
+CLASSES = ("punch", "plate", "free")
 
 
 def classify(run, x: np.ndarray) -> list[str]:
@@ -53,9 +54,11 @@ def classify(run, x: np.ndarray) -> list[str]:
 
 def largest_residuals(run, x) -> list[tuple[float, list[float]]]:
     """The TOP nodes with the largest |F| over all ranks at the displacement ``x`` (the
-    attempt's last iterate; F is the residual last evaluated, at x): (|F|, position)."""
+    attempt's last iterate; F is the residual SNES last evaluated, at x): (|F|, position).
+    With a reduction F is the full residual the reduced one was made of; without, SNES's
+    own function vector (the system's ``F`` is not the one SNES fills)."""
     newton, V = run.newton, run.system.Vs
-    F = newton._Ffull if newton.reduction is not None else run.system.F
+    F = newton._Ffull if newton.reduction is not None else newton.snes.getFunction()[0]
     n = V.dofmap.index_map.size_local
     X = V.tabulate_dof_coordinates()[:n]
     f = np.linalg.norm(F.array_r[: 3 * n].reshape(-1, 3), axis=1)
@@ -64,6 +67,11 @@ def largest_residuals(run, x) -> list[tuple[float, list[float]]]:
     mine = [(float(f[i]), (X[i] + u[i]).tolist()) for i in idx]
     everyone = [e for part in comm.allgather(mine) for e in part]
     return sorted(everyone, key=lambda e: -e[0])[:TOP]
+
+
+def _largest_node_counts(failed) -> dict[str, int]:
+    """How many of the failed attempts have their largest residual in each class."""
+    return {c: sum(f.get("classes", [None])[0] == c for f in failed) for c in CLASSES}
 
 
 def main():
@@ -81,20 +89,24 @@ def main():
 
     def watched(x):
         result = solve(x)
-        if not result.converged:
+        if result.converged:
+            return result
+        entry = {
+            "after_level_in": last["level"],
+            "reason": result.reason,
+            "iterations": result.iterations,
+        }
+        # a PETSc error replaces the SNES (NewtonSolver._replace_snes): no residual left
+        if not result.reason.startswith("PETSc error"):
             top = largest_residuals(run, x)
             pos = np.array([t[1] for t in top])
-            failed.append(
-                {
-                    "after_level_in": last["level"],
-                    "reason": result.reason,
-                    "iterations": result.iterations,
-                    "classes": classify(run, pos),
-                    "residual_lbf": [t[0] for t in top],
-                    "plan_radius_in": np.linalg.norm(pos[:, :2] - centre, axis=1).tolist(),
-                    "z_in": pos[:, 2].tolist(),
-                }
-            )
+            entry |= {
+                "classes": classify(run, pos),
+                "residual_lbf": [t[0] for t in top],
+                "plan_radius_in": np.linalg.norm(pos[:, :2] - centre, axis=1).tolist(),
+                "z_in": pos[:, 2].tolist(),
+            }
+        failed.append(entry)
         return result
 
     run.newton.solve = watched
@@ -107,15 +119,14 @@ def main():
     per_quarter = []
     for a, b in itertools.pairwise(quarters):
         q = [f for f in failed if a <= f["after_level_in"] < b]
+        radii = [f["plan_radius_in"][0] for f in q if "classes" in f]
         per_quarter.append(
             {
                 "from_in": float(a),
                 "to_in": float(b),
                 "failed_attempts": len(q),
-                "largest_node": {c: sum(f["classes"][0] == c for f in q) for c in CLASSES},
-                "median_plan_radius_in": float(np.median([f["plan_radius_in"][0] for f in q]))
-                if q
-                else None,
+                "largest_node": _largest_node_counts(q),
+                "median_plan_radius_in": float(np.median(radii)) if radii else None,
             }
         )
     rec = {
@@ -128,8 +139,8 @@ def main():
         "attempts": outcome.attempts,
         "newton_iterations": outcome.newton_iterations,
         "failed_attempts": len(failed),
-        "largest_node": {c: sum(f["classes"][0] == c for f in failed) for c in CLASSES},
-        "all_top_nodes": {c: sum(f["classes"].count(c) for f in failed) for c in CLASSES},
+        "largest_node": _largest_node_counts(failed),
+        "all_top_nodes": {c: sum(f.get("classes", []).count(c) for f in failed) for c in CLASSES},
         "per_quarter": per_quarter,
         "attempts_failed": failed,
         "units": "in, lbf",
@@ -141,8 +152,6 @@ def main():
         OUT.write_text(json.dumps(data, indent=1) + "\n")
         print(f"written to {OUT}")
 
-
-CLASSES = ("punch", "plate", "free")
 
 if __name__ == "__main__":
     main()
