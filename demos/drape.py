@@ -12,10 +12,15 @@
 #
 # Units: inch, lbf, s, psi; angles in degrees.
 #
-# Run it with `.venv/bin/python demos/drape.py` for the thesis case (cell 1/6 in, the
-# punch to 2.5 in: long — `benchmarks/drape.py` measured 0.82 in in 600 s on these
-# machines) or with `PREFORM_DEMO_REDUCED=1` (or `PREFORM_DEMO_CELL` set, as the tests
-# do) for the reduced drape of CI: cell 1/2 in (256 + 256 elements), the punch to 0.2 in.
+# Run it with `.venv/bin/python demos/drape.py` for the thesis mesh (cell 1/6 in, the
+# punch to 2.5 in; 274 s serially on a quiet 2-core machine, the record in
+# `benchmarks/results/drape_runs/` is
+# `thesis_0.05psi_symmetric_eliminated_csr_smoothing_2.5e-5_lagged_bending_step_limit_1e-4.json`),
+# or with `PREFORM_DEMO_REDUCED=1` (or `PREFORM_DEMO_CELL` set, as the tests do) for
+# the reduced drape of CI: cell 1/2 in (256 + 256 elements), the punch to 0.2 in. Both
+# use the case file `demos/drape_clamped.toml` (the README's faster thesis command): the
+# drape's defaults take the brief's frictionless holder literally, and on the thesis mesh
+# that run fails at 0.363 in (README, "The thesis case as given").
 
 # %%
 import contextlib
@@ -35,7 +40,8 @@ settings = (
     if reduced
     else {}
 )
-case = dp.build_case("drape", settings)
+CASE_FILE = Path(__file__).resolve().parent / "drape_clamped.toml"
+case = dp.build_case("drape", settings, config=CASE_FILE)
 if MPI.COMM_WORLD.rank == 0:
     m, t = case.mesh, case.tools
     print(f"blank {m.length:g} x {m.width:g} in, cell {m.cell:.4g} in, +-{m.fiber_angle:g} deg")
@@ -45,21 +51,29 @@ if MPI.COMM_WORLD.rank == 0:
 # %% [markdown]
 # ## How the implicit drape gets through
 #
-# A flat net of trusses and a soft membrane has no stiffness out of its plane, and dry
-# tows buckle under any compression: a plain static Newton solve stalls within the first
-# quarter inch. The case (`dolfinx_preform/cases/drape.py`) therefore
+# A flat net of trusses and a soft membrane has no stiffness out of its plane: a plain
+# static Newton solve stalls within the first quarter inch. The case
+# (`dolfinx_preform/cases/drape.py`, keys in `demos/drape_clamped.toml`) therefore
 #
-# * lets the tows go **slack** in compression (`tows.compression_ratio = 0`) through a
-#   C¹ ramp over `tows.slack_strain` (a jump would make Newton cycle);
+# * gives the blank the thesis' own elements: the LS-DYNA shells' bending stiffness
+#   (`medium.bending_stiffness = 3.4e-6` lbf·in, E t³ / 12 at stage 1) and trusses that
+#   carry compression (`tows.compression_ratio = 1`);
 # * adds **backward-Euler inertia** with the preform's own lumped mass, the punch moving
 #   at `loading.punch_speed`: every step's Jacobian is regular, and the kinetic and
 #   dissipated energies are recorded against the punch work so the quasi-static claim
 #   can be checked;
-# * predicts the first step as a pyramid lifted inside the opening;
-# * holds the rigid in-plane motions, free with a frictionless holder, by exact
-#   **symmetry constraints** (the centre node, the diagonal through it) that the
-#   symmetric solution satisfies anyway;
-# * contacts the punch and the plates through nodal **penalties**.
+# * predicts the first step as a pyramid lifted inside the opening, and each later one
+#   from the last velocity;
+# * presses the plates onto the blank with 0.05 psi and friction 0.3
+#   (`tools.holder_pressure`, `tools.friction`). The frictionless zero-gap holder of the
+#   brief lets the edge into the opening at 1.780 in on the thesis mesh, and the blank is
+#   then pulled through;
+# * solves for the displacements the two diagonal mirrors keep
+#   (`solver.impose_symmetry`): the solution stays on the symmetric branch exactly, and the
+#   blank's rigid in-plane motions are gone;
+# * contacts the punch and the plates through nodal **penalties**. Newton's updates are
+#   limited at the tools (`solver.contact_step_limit`), and an attempt that stalls is
+#   given up after 4 iterations (`solver.stall_iterations`).
 #
 # The run goes through the public API: `dp.run` writes the run directory and returns a
 # `Run` read back from it.
@@ -78,9 +92,10 @@ run = dp.run(case, out_dir / "drape")
 # * `max_tool_penetration` below the tow thickness (0.016 in): the penalty is stiff
 #   enough;
 # * the kinetic and dissipated energy shares of the punch work: the quasi-static check.
-#   While the blank starts to move they are large (the reduced run's 0.2 in is still in
-#   that start-up: about half the punch work is kinetic there); on the thesis mesh they
-#   fell to about 3 % each by 0.8 in (`benchmarks/results/drape.json`);
+#   The reduced run ends at 0.9 % each at 0.2 in. The thesis-mesh run ends at 0.1 %
+#   kinetic and 1.5 % dissipated at 2.5 in;
+# * `wrinkling` (deg, README "The wrinkling indicator"): the flank wrinkles on the thesis
+#   mesh, with the indicator at 38.6° at 2.25 in, where the thesis reports none;
 # * `drape.png` (oblique and top renders coloured by shear angle), `shear_map.png`
 #   (shear angle over the undeformed blank) and `curves.png` (punch force, draw-in,
 #   energies against the punch travel).

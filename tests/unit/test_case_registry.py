@@ -83,3 +83,18 @@ def test_show_config_prints_the_case_file(capsys, comm):
     out = capsys.readouterr().out
     if comm.rank == 0:
         assert out == case_to_toml(load_case("bias-extension"))
+
+
+def test_the_clamped_drape_case_file_is_the_readme_thesis_command():
+    """``demos/drape_clamped.toml`` (the drape demo's case) holds the ``--set`` keys of the
+    README's faster thesis command, the one the records were measured with: both give the
+    same case, and it is not the defaults."""
+    lines = (REPO / "README.md").read_text(encoding="utf-8").splitlines()
+    command = [s for s in lines if "--out runs/thesis_faster" in s and "--set" in s]
+    assert len(command) == 1, command
+    sets = re.findall(r"--set (\S+)", command[0])
+    assert len(sets) == 10, sets
+    from_file = resolve_case("drape", config=REPO / "demos" / "drape_clamped.toml")
+    assert from_file == load_case("drape", overrides=sets)
+    assert from_file != load_case("drape")
+    assert from_file.tools.holder_pressure == 0.05 and from_file.solver.impose_symmetry
