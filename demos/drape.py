@@ -104,8 +104,12 @@ run = dp.run(case, out_dir / "drape")
 if MPI.COMM_WORLD.rank == 0:
     s = run.summary
     print(f"status: {run.status} ({run.reason})")
+    print(f"{len(run.records)} steps; at the output levels:")
     print(" penetration (in)  punch force (lbf)  pole half angle  max shear  max tow strain")
+    levels = case.loading.levels()
     for r in run.records:
+        if not any(abs(r["penetration"] - level) < 1e-9 for level in levels):
+            continue
         print(f"  {r['penetration']:14.4f}  {r['punch_force']:17.4g}  {r['pole_half_angle']:15.3f}"
               f"  {r['max_shear_angle']:9.3f}  {r['max_tow_strain']:14.3g}")  # fmt: skip
     print(f"deepest tool penetration {s['max_tool_penetration']:.3g} in "
