@@ -89,6 +89,9 @@ def main():
     rec = {
         "cell": args.cell,
         "sets": args.set,
+        # resolved: true by default on the square implicit blank since session 17 (records
+        # without this key ran with it false unless their sets say otherwise)
+        "impose_symmetry": case.solver.impose_symmetry,
         "ranks": comm.size,
         "shells": run.preform.counts()["shells"],
         "trusses": run.preform.counts()["trusses"],
@@ -140,7 +143,10 @@ def main():
     )
     if comm.rank == 0:
         data = json.loads(OUT.read_text()) if OUT.exists() else {}
-        data[f"cell={args.cell} to={args.to:g} np={comm.size} {' '.join(args.set)}".strip()] = rec
+        key = f"cell={args.cell} to={args.to:g} np={comm.size} {' '.join(args.set)}".strip()
+        if case.solver.impose_symmetry and not any("impose_symmetry" in s for s in args.set):
+            key += " (symmetry imposed by default)"  # not the free run of an older record
+        data[key] = rec
         OUT.write_text(json.dumps(data, indent=1) + "\n")
 
 

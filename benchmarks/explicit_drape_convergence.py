@@ -117,8 +117,10 @@ def members(to: float, bending: float = 0.0) -> dict[str, tuple[str, list[str]]]
         "ms0.01-lumped": ("explicit", _sets(min(to, 0.1), 0.01)),
     }
     for ms in (1.0, 0.1, 0.01, 0.003, 0.001, 0.0003, 0.0001):
-        out[f"implicit-ms{ms:g}"] = ("implicit", _sets(to, ms))
-        fine = ["loading.max_step=0.0025", "loading.initial_step=0.0025"]
+        # the symmetry free, as the explicit runs' (the records predate its default)
+        free = ["solver.impose_symmetry=false"]
+        out[f"implicit-ms{ms:g}"] = ("implicit", _sets(to, ms, free))
+        fine = ["loading.max_step=0.0025", "loading.initial_step=0.0025", *free]
         out[f"implicit-ms{ms:g}-fine"] = ("implicit", _sets(to, ms, fine))
     return out
 

@@ -73,7 +73,9 @@ SETUPS = {
 #: the implicit run's own settings: steps down to 1e-6 in (the default 1e-4 in stops the
 #: clamped run at mass scale 0.01 at 2.088 in, where the edge midpoints snap 0.14 in
 #: inwards within 0.004 in of punch travel; with 1e-6 it goes through on steps of 4e-5 in)
-IMPLICIT_ONLY = ["loading.min_step=1e-6"]
+#: and the symmetry free, as the explicit run's (and as the records were measured before
+#: the implicit drape imposed it by default, session 17)
+IMPLICIT_ONLY = ["loading.min_step=1e-6", "solver.impose_symmetry=false"]
 #: penetrations (in) the table reports the force and draw-in at
 TABLE = (0.25, 0.5, 1.0, 1.5, 2.0, 2.25, 2.5)
 

@@ -20,7 +20,8 @@
 # the reduced drape of CI: cell 1/2 in (256 + 256 elements), the punch to 0.2 in. Both
 # use the case file `demos/drape_clamped.toml` (the README's faster thesis command): the
 # drape's defaults take the brief's frictionless holder literally, and on the thesis mesh
-# that run fails at 0.363 in (README, "The thesis case as given").
+# that holder lets the blank's edge into the opening at 1.757 in (README, "The thesis case
+# as given").
 
 # %%
 import contextlib

@@ -418,16 +418,20 @@ def _fill_missing(saved: dict, defaults: dict) -> None:
 def _legacy(saved: dict) -> dict:
     """The values of keys whose default changed what a run does when they came in: a
     checkpoint written before them ran as these say. The drape's ``tools.friction_law``
-    (friction was the slip-rate law before "stick_slip", session 9) and
+    (friction was the slip-rate law before "stick_slip", session 9),
     ``solver.symmetry_method`` (the symmetry was a penalty tie before "eliminate",
-    session 10), where they made a difference."""
+    session 10) and ``solver.impose_symmetry`` itself (false before it defaulted to true
+    on a square implicit blank, session 17), where they made a difference."""
     if saved.get("case") != "drape":
         return {}
     out: dict = {}
     if saved.get("tools", {}).get("friction", 0.0) > 0.0:
         out["tools"] = {"friction_law": "slip_rate"}
-    if saved.get("solver", {}).get("impose_symmetry") is True:
+    solver = saved.get("solver", {})
+    if solver.get("impose_symmetry") is True:
         out["solver"] = {"symmetry_method": "penalty"}
+    elif "impose_symmetry" not in solver:
+        out["solver"] = {"impose_symmetry": False}
     return out
 
 

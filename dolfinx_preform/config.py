@@ -946,8 +946,9 @@ class DrapeSolverConfig(SolverConfig):
         False,
         "hold the blank to the checkerboard's symmetries (the two diagonal mirrors, hence "
         "the 180° rotation) on every node pair they map onto each other, as "
-        "symmetry_method says (a square blank, implicit only): follows the symmetric "
-        "branch where it bifurcates",
+        "symmetry_method says (a square ±45° blank, implicit only): follows the symmetric "
+        "branch where it bifurcates; when not given, true for an implicit run on a square "
+        "±45° blank, false otherwise",
     )
     symmetry_method: Literal["eliminate", "penalty"] = Field(
         "eliminate",
@@ -1092,6 +1093,13 @@ class DrapeCase(_Model):
                 "time step of ~1e-6 s is not): must be 'stick_slip' with solver.method = "
                 "explicit and tools.friction > 0",
             )
+        square = self.mesh.length == self.mesh.width and self.mesh.fiber_angle == 45.0
+        if "impose_symmetry" not in self.solver.model_fields_set:
+            # the default: the symmetric branch wherever it exists (the frictionless holder
+            # leaves the blank's in-plane rotation free, and the flat net's first steps
+            # break the symmetry in rounding without it; README "The thesis case as given")
+            auto = square and self.solver.method == "implicit"
+            object.__setattr__(self.solver, "impose_symmetry", auto)
         if self.solver.impose_symmetry and self.solver.method == "explicit":
             raise InputError(
                 "solver.impose_symmetry",
@@ -1103,6 +1111,13 @@ class DrapeCase(_Model):
                 "solver.impose_symmetry",
                 f"true: the blank {_show(self.mesh.length)} × {_show(self.mesh.width)} in "
                 "has no diagonal mirrors: must be false unless mesh.length = mesh.width",
+            )
+        if self.solver.impose_symmetry and self.mesh.fiber_angle != 45.0:
+            raise InputError(
+                "solver.impose_symmetry",
+                f"true: tows at ±{_show(self.mesh.fiber_angle)}° have no diagonal mirrors "
+                "(they map each family onto the other's angle): must be false unless "
+                "mesh.fiber_angle = 45",
             )
         big = max(self.mesh.length, self.mesh.width)
         if not big < self.tools.holder_size:

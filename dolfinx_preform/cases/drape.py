@@ -33,7 +33,11 @@ How the implicit drape gets through (what the trials of issue 4 lacked):
   frictionless holder. The centre node cannot move in plane (180° rotation symmetry) and
   a node on the diagonal through it moves along the diagonal (mirror symmetry): a
   Dirichlet condition and a stiff point spring on u_x − u_y. Both hold for the symmetric
-  solution, so they do not change it.
+  solution, so they do not change it. By default an implicit run on a square ±45° blank
+  also holds the whole blank to the two diagonal mirrors (``solver.impose_symmetry``,
+  below; since session 17): on the thesis mesh the frictionless holder's run fails at
+  0.363 in without it and reaches the edge's entry into the opening at 1.757 in with it
+  (README, "The thesis case as given").
 
 **The holder's margin.** A frictionless holder lets the punch draw the blank in, and
 the set-up has little to spare. At 2.5 in the sphere's centre is 0.5 in above the plates;

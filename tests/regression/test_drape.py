@@ -16,6 +16,12 @@ from dolfinx_preform.results import read_history
 
 #: The reduced drape of CI: cell 1/2 in (256 + 256 elements), the punch to 0.2 in.
 REDUCED = {"mesh.cell": "0.5", "loading.max_penetration": "0.2", "loading.output_levels": "[0.1]"}
+#: The symmetry left free (the default imposes it on a square implicit blank): the tests
+#: of what the unforced equations do.
+FREE = {"solver.impose_symmetry": "false"}
+#: A tow angle other than 45° that fits the reduced blank: tan θ = 1/2, so the cells are
+#: 0.5 × 0.25 in and divide 8 in both ways.
+ATAN_HALF = "26.56505117707799"
 
 
 def _case(**extra):
@@ -25,7 +31,7 @@ def _case(**extra):
 
 @pytest.fixture(scope="module")
 def reduced():
-    run = Drape(_case(), MPI.COMM_WORLD)
+    run = Drape(_case(**FREE), MPI.COMM_WORLD)
     outcome = run.run()
     X, u = run.gathered_nodes()
     return run, outcome, X, u
@@ -86,6 +92,7 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
     assert list(hist) == HISTORY_COLUMNS
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "completed"
+    assert summary["parameters"]["solver"]["impose_symmetry"] is True  # the default here
     assert summary["penetration_below_tow_thickness"] is True
     assert summary["units"]["force"] == "lbf"
     exact = ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")
@@ -260,7 +267,7 @@ def test_a_contact_step_limit_converges_to_the_same_drape(reduced):
     takes a free node 1e-9 in into a tool, so the limiter never acts (the reduced path
     is tested on a toy in tests/unit/test_newton.py)."""
     _run, plain, _X, _u = reduced
-    run = Drape(_case(**{"solver.contact_step_limit": "1e-4"}), MPI.COMM_WORLD)
+    run = Drape(_case(**FREE, **{"solver.contact_step_limit": "1e-4"}), MPI.COMM_WORLD)
     limited = run.run()
     assert limited.status == "completed", limited.reason
     assert run.newton.scaled_updates > 0  # the limiter did act
@@ -359,18 +366,37 @@ def test_imposed_symmetry_leaves_a_symmetric_drape_as_it_is(reduced, method):
 
 
 def test_impose_symmetry_is_checked():
-    """Implicit only, and on a square blank only: one line naming the field."""
+    """Implicit only, on a square ±45° blank only: one line naming the field."""
     from dolfinx_preform.exceptions import InputError
 
     with pytest.raises(InputError, match=r"solver\.impose_symmetry: true: the explicit"):
         _case(**{"solver.impose_symmetry": "true", "solver.method": "explicit"})
     with pytest.raises(InputError, match=r"solver\.impose_symmetry: true: the blank 8.0 × 7.0 in"):
         _case(**{"solver.impose_symmetry": "true", "mesh.width": "7"})
+    with pytest.raises(InputError, match=r"solver\.impose_symmetry: true: tows at ±26\.565"):
+        _case(**{"solver.impose_symmetry": "true", "mesh.fiber_angle": ATAN_HALF})
+
+
+def test_the_symmetry_is_imposed_by_default_where_it_exists():
+    """Not given, ``solver.impose_symmetry`` is true for an implicit run on a square ±45°
+    blank and false where the key would be refused (explicit, a rectangle, other tow
+    angles); given, it is what it says."""
+    assert _case().solver.impose_symmetry is True
+    assert _case(**{"solver.method": "explicit"}).solver.impose_symmetry is False
+    assert _case(**{"mesh.width": "7"}).solver.impose_symmetry is False
+    assert _case(**{"mesh.fiber_angle": ATAN_HALF}).solver.impose_symmetry is False
+    assert _case(**FREE).solver.impose_symmetry is False
 
 
 #: The clamped drape at cell 1/2 in: the thesis shells' bending stiffness (3.4e-6 lbf·in)
-#: and friction 0.3 (its holder pressure and the rest per test).
-CLAMPED = ["mesh.cell=0.5", "medium.bending_stiffness=3.4e-6", "tools.friction=0.3"]
+#: and friction 0.3 (its holder pressure and the rest per test), the symmetry free as
+#: when the figures below were measured (a test that ties it says so).
+CLAMPED = [
+    "mesh.cell=0.5",
+    "medium.bending_stiffness=3.4e-6",
+    "tools.friction=0.3",
+    "solver.impose_symmetry=false",
+]
 
 
 def _clamped_to_half_inch(*steps: str):

@@ -62,6 +62,11 @@ def test_derived_defaults_still_follow_their_keys():
     assert case.loading.max_step == 0.02 and case.loading.initial_step == 0.005
     case = resolve_case("bias-extension", overrides=["medium.stage2_half_angle=28"])
     assert case.medium.stage2_half_angle == 28.0
+    # the drape imposes the symmetry where it exists (an implicit run on a square ±45°
+    # blank), so the file leaves the key commented and the explicit drape runs from it
+    assert resolve_case("drape").solver.impose_symmetry is True
+    explicit = resolve_case("drape", overrides=["solver.method=explicit"])
+    assert explicit.solver.impose_symmetry is False
 
 
 def test_config_file_merges_over_the_case_file(shared_tmp, comm):

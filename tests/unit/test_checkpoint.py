@@ -136,19 +136,38 @@ def test_the_medium_history_goes_through_its_own_snapshot(shared_tmp, comm):
 
 
 def test_a_key_the_checkpointed_run_did_not_have_counts_as_its_default():
-    """A checkpoint written before ``loading.stop_at_opening`` and
-    ``solver.impose_symmetry`` existed restarts with their defaults, not with others."""
+    """A checkpoint written before ``loading.stop_at_opening`` existed restarts with its
+    default, not with another."""
     saved = {"case": case_to_dict(load_case("drape"))}
     del saved["case"]["loading"]["stop_at_opening"]
-    del saved["case"]["solver"]["impose_symmetry"]
     check_same_case(saved, case_to_dict(load_case("drape")))
-    for change, field in [
-        ("loading.stop_at_opening=false", "loading.stop_at_opening"),
-        ("solver.impose_symmetry=true", "solver.impose_symmetry"),
-    ]:
+    with pytest.raises(InputError) as info:
+        change = "loading.stop_at_opening=false"
+        check_same_case(saved, case_to_dict(load_case("drape", overrides=[change])))
+    assert info.value.field == "loading.stop_at_opening"
+
+
+def test_a_checkpoint_from_before_impose_symmetry_ran_free():
+    """``solver.impose_symmetry`` came in false, and defaults to true on a square implicit
+    blank since session 17: a checkpoint without the key ran free, so it restarts with
+    ``solver.impose_symmetry=false`` and is refused with the new default, naming the
+    field. A checkpoint with the key false (written by the old default) is refused the
+    same way."""
+    free = ["solver.impose_symmetry=false"]
+    assert load_case("drape").solver.impose_symmetry  # the new default
+    saved = {"case": case_to_dict(load_case("drape", overrides=free))}
+    check_same_case(saved, case_to_dict(load_case("drape", overrides=free)))
+    del saved["case"]["solver"]["impose_symmetry"]
+    check_same_case(saved, case_to_dict(load_case("drape", overrides=free)))
+    for case in ({"case": case_to_dict(load_case("drape", overrides=free))}, saved):
         with pytest.raises(InputError) as info:
-            check_same_case(saved, case_to_dict(load_case("drape", overrides=[change])))
-        assert info.value.field == field
+            check_same_case(case, case_to_dict(load_case("drape")))
+        assert info.value.field == "solver.impose_symmetry"
+    # the explicit drape never imposed it: its default is false, old and new
+    explicit = ["solver.method=explicit"]
+    saved = {"case": case_to_dict(load_case("drape", overrides=explicit))}
+    del saved["case"]["solver"]["impose_symmetry"]
+    check_same_case(saved, case_to_dict(load_case("drape", overrides=explicit)))
 
 
 def test_a_key_whose_default_changed_the_run_counts_as_what_the_run_did():
@@ -168,7 +187,8 @@ def test_a_key_whose_default_changed_the_run_counts_as_what_the_run_did():
         with pytest.raises(InputError) as info:
             check_same_case(saved, case_to_dict(load_case("drape", overrides=[*sets, keep])))
         assert info.value.field == field
-    plain = {"case": case_to_dict(load_case("drape"))}
+    free = ["solver.impose_symmetry=false"]
+    plain = {"case": case_to_dict(load_case("drape", overrides=free))}
     del plain["case"]["tools"]["friction_law"]
     del plain["case"]["solver"]["symmetry_method"]
-    check_same_case(plain, case_to_dict(load_case("drape")))
+    check_same_case(plain, case_to_dict(load_case("drape", overrides=free)))
