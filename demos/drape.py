@@ -20,8 +20,8 @@
 # the reduced drape of CI: cell 1/2 in (256 + 256 elements), the punch to 0.2 in. Both
 # use the case file `demos/drape_clamped.toml` (the README's faster thesis command): the
 # drape's defaults take the brief's frictionless holder literally, and on the thesis mesh
-# that holder lets the blank's edge into the opening at 1.757 in (README, "The thesis case
-# as given").
+# that holder lets the blank's edge into the opening at 1.757 in with the default elements
+# (README, "The thesis case as given").
 
 # %%
 import contextlib
@@ -67,8 +67,9 @@ if MPI.COMM_WORLD.rank == 0:
 #   from the last velocity;
 # * presses the plates onto the blank with 0.05 psi and friction 0.3
 #   (`tools.holder_pressure`, `tools.friction`). The frictionless zero-gap holder of the
-#   brief lets the edge into the opening at 1.780 in on the thesis mesh, and the blank is
-#   then pulled through;
+#   brief lets the edge into the opening at 1.780 in on the thesis mesh with this case's
+#   elements and solver keys (1.757 in with the defaults'), and the blank is then pulled
+#   through;
 # * solves for the displacements the two diagonal mirrors keep
 #   (`solver.impose_symmetry`): the solution stays on the symmetric branch exactly, and the
 #   blank's rigid in-plane motions are gone;

@@ -1099,7 +1099,11 @@ class DrapeCase(_Model):
             # leaves the blank's in-plane rotation free, and the flat net's first steps
             # break the symmetry in rounding without it; README "The thesis case as given")
             auto = square and self.solver.method == "implicit"
-            object.__setattr__(self.solver, "impose_symmetry", auto)
+            if self.solver.impose_symmetry != auto:
+                # on this case's own copy: pydantic keeps a section passed in as it is,
+                # and another case may share it
+                object.__setattr__(self, "solver", self.solver.model_copy())
+                object.__setattr__(self.solver, "impose_symmetry", auto)
         if self.solver.impose_symmetry and self.solver.method == "explicit":
             raise InputError(
                 "solver.impose_symmetry",

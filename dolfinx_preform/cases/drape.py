@@ -37,7 +37,8 @@ How the implicit drape gets through (what the trials of issue 4 lacked):
   also holds the whole blank to the two diagonal mirrors (``solver.impose_symmetry``,
   below; since session 17): on the thesis mesh the frictionless holder's run fails at
   0.363 in without it and reaches the edge's entry into the opening at 1.757 in with it
-  (README, "The thesis case as given").
+  (README, "The thesis case as given"). The figures below were measured before then:
+  free runs, unless they say the symmetry was imposed ("tied").
 
 **The holder's margin.** A frictionless holder lets the punch draw the blank in, and
 the set-up has little to spare. At 2.5 in the sphere's centre is 0.5 in above the plates;

@@ -342,6 +342,16 @@ class ExplicitDrape:
                 f"{case.tools.friction_law!r}: the explicit drape's friction is the "
                 "return mapping: must be 'stick_slip'",
             )
+        if case.solver.impose_symmetry:
+            if "impose_symmetry" in case.solver.model_fields_set:
+                raise InputError(
+                    "solver.impose_symmetry",
+                    "true: the explicit drape cannot tie node pairs (its mass matrix is "
+                    "diagonal): must be false for the explicit drape",
+                )
+            # the implicit run's default (a square blank): the explicit drape runs free
+            solver = case.solver.model_copy(update={"impose_symmetry": False})
+            case = case.model_copy(update={"solver": solver})
         x = case.explicit
         self.case = case
         self.comm = comm

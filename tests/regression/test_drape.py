@@ -66,9 +66,13 @@ def test_reduced_drape_keeps_the_checkerboard_symmetries(reduced):
     assert errs["x_mirror"] > 1e-6  # the check can fail: the approximate ones break it
 
 
-def test_serial_and_parallel_drape_histories_agree():
-    """The same history on COMM_SELF and on COMM_WORLD (1e-8 relative)."""
-    case = _case(**{"loading.max_penetration": "0.1", "loading.output_levels": "[0.05]"})
+@pytest.mark.parametrize("symmetry", ["imposed", "free"])
+def test_serial_and_parallel_drape_histories_agree(symmetry):
+    """The same history on COMM_SELF and on COMM_WORLD (1e-8 relative), with the
+    symmetry imposed (the default) and free."""
+    sets = {"loading.max_penetration": "0.1", "loading.output_levels": "[0.05]"}
+    case = _case(**sets, **(FREE if symmetry == "free" else {}))
+    assert case.solver.impose_symmetry is (symmetry == "imposed")
     runs = {
         name: Drape(case, comm).run()
         for name, comm in (("self", MPI.COMM_SELF), ("world", MPI.COMM_WORLD))
@@ -95,8 +99,9 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
     assert summary["parameters"]["solver"]["impose_symmetry"] is True  # the default here
     assert summary["penetration_below_tow_thickness"] is True
     assert summary["units"]["force"] == "lbf"
+    # imposed, so exact to rounding (the free run's 1e-6: the symmetry test above)
     exact = ("diagonal_mirror", "antidiagonal_mirror", "rotation_180")
-    assert max(summary["symmetry_errors"][k] for k in exact) < 1e-6
+    assert max(summary["symmetry_errors"][k] for k in exact) < 1e-12
     assert summary["max_wrinkling"] == pytest.approx(max(hist["wrinkling"]))
     assert summary["edge_entered_opening_at"] is None  # the margin stays > 0.99 in to 0.2 in
     assert min(hist["holder_margin"]) > 0.99

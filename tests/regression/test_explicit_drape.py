@@ -279,3 +279,21 @@ def test_explicit_drape_bending_step_bounds_the_flexural_frequency():
     assert steps[4e-5] == pytest.approx(steps[1e-5] / 2.0, rel=1e-9)
     plain = ExplicitDrape(_case(sets), MPI.COMM_SELF)
     assert math.isinf(plain.bending_dt)
+
+
+def test_the_explicit_drape_of_an_implicit_case_runs_free():
+    """The tests and the reference generator build the explicit drape from the implicit
+    case's keys, where a square blank imposes the symmetry by default: the explicit
+    drape drops that default (its mass matrix is diagonal: it cannot tie node pairs) and
+    refuses the key set true, in one line naming it."""
+    from dolfinx_preform.exceptions import InputError
+
+    sets = {"mesh.cell": "0.5", "loading.max_penetration": "0.01"}
+    case = _case(sets)
+    assert case.solver.impose_symmetry  # the implicit default
+    run = ExplicitDrape(case, MPI.COMM_WORLD)
+    assert run.case.solver.impose_symmetry is False
+    assert run.drape.reduction is None and run.drape.tie is None
+    assert case.solver.impose_symmetry  # the caller's case is left as it was
+    with pytest.raises(InputError, match=r"solver\.impose_symmetry: true: the explicit"):
+        ExplicitDrape(_case(sets, **{"solver.impose_symmetry": "true"}), MPI.COMM_WORLD)

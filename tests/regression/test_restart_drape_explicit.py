@@ -136,6 +136,9 @@ CLAMPED = [
     "tools.holder_pressure=0.05",
     "tows.compression_ratio=1",
     "solver.max_iterations=5",
+    # free (the restart of the free run; DRAPE's is the default's, SYMMETRIC's below the
+    # eliminated one's with stall 4): SYMMETRIC takes the first five and the last two
+    "solver.impose_symmetry=false",
     "loading.max_penetration=0.5",
     "output.checkpoint_every=2",
     "output.fields=false",
