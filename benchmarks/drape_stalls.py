@@ -148,7 +148,10 @@ def main():
     if comm.rank == 0:
         print(json.dumps({k: v for k, v in rec.items() if k != "attempts_failed"}, indent=1))
         data = json.loads(OUT.read_text()) if OUT.exists() else {}
-        data[" ".join([f"cell={args.cell}", f"to={args.to}", *args.set, f"np={comm.size}"])] = rec
+        key = " ".join([f"cell={args.cell}", f"to={args.to}", *args.set, f"np={comm.size}"])
+        if run.case.solver.impose_symmetry and not any("impose_symmetry" in s for s in args.set):
+            key += " (symmetry imposed by default)"  # free in records before session 17
+        data[key] = rec
         OUT.write_text(json.dumps(data, indent=1) + "\n")
         print(f"written to {OUT}")
 
