@@ -1093,12 +1093,12 @@ class DrapeCase(_Model):
                 "time step of ~1e-6 s is not): must be 'stick_slip' with solver.method = "
                 "explicit and tools.friction > 0",
             )
-        square = self.mesh.length == self.mesh.width and self.mesh.fiber_angle == 45.0
         if "impose_symmetry" not in self.solver.model_fields_set:
             # the default: the symmetric branch wherever it exists (the frictionless holder
             # leaves the blank's in-plane rotation free, and the flat net's first steps
             # break the symmetry in rounding without it; README "The thesis case as given")
-            auto = square and self.solver.method == "implicit"
+            mirrored = self.mesh.length == self.mesh.width and self.mesh.fiber_angle == 45.0
+            auto = mirrored and self.solver.method == "implicit"
             if self.solver.impose_symmetry != auto:
                 # on this case's own copy: pydantic keeps a section passed in as it is,
                 # and another case may share it
