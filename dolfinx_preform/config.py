@@ -956,6 +956,13 @@ class DrapeSolverConfig(SolverConfig):
         "symmetric displacements only (u = S ũ, a quarter of the unknowns; exact), "
         "'penalty' ties the node pairs with a stiff spring on the full system",
     )
+    fundamental_domain: bool = _flag(
+        True,
+        "with the symmetry eliminated, Newton assembles the shells, hinges and tows of one "
+        "quarter of the blank, each counted as often as the symmetries repeat it (the "
+        "same reduced equations to the rounding, a quarter of the element work); no "
+        "effect otherwise",
+    )
     lagged_tangent: Literal["none", "bending"] = Field(
         "none",
         description="parts of Newton's tangent assembled once per load-step attempt, at its "

@@ -130,7 +130,11 @@ then a separate question (the README compares the two). By default
 only, u = S ũ (:class:`~..solver.reduction.Reduction`: a quarter of the unknowns, with
 the centre's in-plane dofs and the diagonal node's u_x = u_y built in), on the
 Jacobian Sᵀ J S, factorised by sequential MUMPS on every rank
-(:data:`~..solver.newton.REDUCED_MUMPS`). ``"penalty"`` ties the pairs instead, with
+(:data:`~..solver.newton.REDUCED_MUMPS`); Newton's residual and Jacobian then assemble
+the shells, hinges and tows of a quarter of the blank only, each counted as often as
+the symmetries repeat it (``solver.fundamental_domain``,
+:class:`~..solver.fundamental.FundamentalDomain`: the same Sᵀ F and Sᵀ J S to the
+rounding). ``"penalty"`` ties the pairs instead, with
 the diagonal spring's stiffness (:class:`~..solver.nodal.PairPenalty`) on the full
 system: the same answer (to 1e-13 at cell 1/2 in until the step paths part), but the
 ties couple each node to its images across the blank, and on the thesis mesh a
@@ -157,6 +161,7 @@ from ..materials.bending import HingeBending
 from ..materials.transition_medium import TransitionMedium
 from ..post.measures import cell_node_positions, corner_jacobians
 from ..solver.explicit import lumped_mass
+from ..solver.fundamental import FundamentalDomain
 from ..solver.newton import NewtonSolver
 from ..solver.nodal import (
     BackwardEulerInertia,
@@ -351,7 +356,7 @@ class Drape:
         # u_x = u_y at the diagonal node: k = 1e3 × the tows' EA / h (lbf/in)
         k = 1e3 * self.system.tow.section.EA / h
         self.spring = PointSpring(self.nodes, on_diag, (1.0, -1.0, 0.0), k)
-        self.tie = self.reduction = None
+        self.tie = self.reduction = self.domain = None
         if self.case.solver.impose_symmetry:
             pairs, maps = self.symmetry_pairs()
             if self.case.solver.symmetry_method == "penalty":
@@ -363,6 +368,23 @@ class Drape:
                 self.reduction = Reduction(
                     self.comm, self.comm.allgather(self.nodes.n_owned), pairs, maps, zero
                 )
+                if self.case.solver.fundamental_domain:
+                    self.domain = FundamentalDomain(
+                        self.preform.membrane,
+                        self.preform.tows,
+                        self._symmetry_maps(),
+                        quantum=1e-3 * h,
+                    )
+                    self.system.restrict(self.domain)
+
+    def _symmetry_maps(self):
+        """The exact symmetries' point maps on (..., 2) arrays of plan coordinates."""
+        L, W = self.spec.length, self.spec.width
+
+        def plan_map(f):
+            return lambda P: np.stack(f((P[..., 0], P[..., 1]), L, W), axis=-1)
+
+        return [plan_map(SYMMETRIES[name][0]) for name in EXACT_SYMMETRIES]
 
     def symmetry_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """The node pairs (a, b) (global indices) with X_a = g X_b for the diagonal

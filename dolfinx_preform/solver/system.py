@@ -130,6 +130,16 @@ class CsrAssembly:
             addv=PETSc.InsertMode.INSERT_VALUES,
         )
 
+    def insert_zeros(self, J: PETSc.Mat) -> None:
+        """Insert zeros at the form's pattern into J (fixes J's nonzero structure at its
+        next assembly, for a J then filled from a form with a smaller pattern)."""
+        J.setValuesCSR(
+            self._indptr,
+            self._indices,
+            np.zeros(self._nnz),
+            addv=PETSc.InsertMode.INSERT_VALUES,
+        )
+
     def refresh(self) -> None:
         """Assemble the lagged part again at the next :meth:`insert`."""
         self._kept = None
@@ -185,10 +195,15 @@ class CoupledSystem:
         Fs = self.medium.residual(self.u, v)
         for f in extra:
             Fs = Fs + f(self.u, v)
+        self._Fs_ufl = Fs
         self.Fs_form = fem.form(Fs, jit_options=JIT_OPTIONS)
         Js = ufl.derivative(Fs, self.u, du)
         self.Js_form = fem.form(Js, jit_options=JIT_OPTIONS)
         self._Js_parts = self._lagged_parts(Js, lagged_tangent)
+        #: the forms Newton's callbacks assemble (:meth:`restrict`: on a fundamental
+        #: domain); ``Fs_form`` and the others stay the full ones (reactions)
+        self._newton_forms = None
+        self.domain = None
         self.tow = TowLaw(
             preform.tows,
             self.u_t,
@@ -233,6 +248,30 @@ class CoupledSystem:
             fem.form(ufl.Form(current), jit_options=JIT_OPTIONS) if current else None,
             fem.form(ufl.Form(lagged), jit_options=JIT_OPTIONS),
         )
+
+    def restrict(self, domain) -> None:
+        """Newton's residual and Jacobian callbacks assemble the membrane and tow forms on
+        ``domain``'s representatives only, weighted by the orbit sizes
+        (:class:`.fundamental.FundamentalDomain`): valid for Newton on the symmetric
+        subspace only (:class:`.newton.NewtonSolver` with its ``reduction``), where
+        Sᵀ F and Sᵀ J S are the full ones to the rounding. The nodal terms stay whole;
+        :meth:`assemble_unconstrained_residual` and :meth:`reaction` keep the full
+        forms. Call before the first Jacobian."""
+        if self._Js_csr is not None:
+            raise RuntimeError("restrict: the Jacobian was assembled already")
+        du = ufl.TrialFunction(self.Vs)
+        Fs = domain.restrict_membrane(self._Fs_ufl)
+        Js = ufl.derivative(Fs, self.u, du)
+        Ft = domain.restrict_tows(self.tow.residual_form)
+        Jt = domain.restrict_tows(self.tow.jacobian_form)
+        self._newton_forms = {
+            "Fs": fem.form(Fs, jit_options=JIT_OPTIONS),
+            "Js": fem.form(Js, jit_options=JIT_OPTIONS),
+            "Js_parts": self._lagged_parts(Js, self.lagged_tangent),
+            "Ft": fem.form(Ft),
+            "Jt": fem.form(Jt),
+        }
+        self.domain = domain
 
     def begin_solve(self):
         """A Newton solve starts: its first Jacobian assembles the lagged part of the
@@ -285,14 +324,17 @@ class CoupledSystem:
 
     def assemble_unconstrained_residual(self, x: PETSc.Vec, F: PETSc.Vec):
         """F = F_s + Pᵀ F_t at x, before Dirichlet rows are replaced (reactions)."""
+        self._assemble_residual(x, F, self.Fs_form, self.Ft_form)
+
+    def _assemble_residual(self, x: PETSc.Vec, F: PETSc.Vec, Fs_form, Ft_form):
         self._set_state(x)
         with F.localForm() as fl:
             fl.set(0.0)
-        fem_petsc.assemble_vector(F, self.Fs_form)
+        fem_petsc.assemble_vector(F, Fs_form)
         F.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         with self.Ft.localForm() as fl:
             fl.set(0.0)
-        fem_petsc.assemble_vector(self.Ft, self.Ft_form)
+        fem_petsc.assemble_vector(self.Ft, Ft_form)
         self.Ft.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self.P.multTransposeAdd(self.Ft, F, F)
         if self.nodal_terms:
@@ -304,7 +346,11 @@ class CoupledSystem:
     def residual(self, snes, x: PETSc.Vec, F: PETSc.Vec):
         t0 = time.perf_counter()
         self.counts["residual"] += 1
-        self.assemble_unconstrained_residual(x, F)
+        forms = self._newton_forms
+        if forms is None:
+            self.assemble_unconstrained_residual(x, F)
+        else:
+            self._assemble_residual(x, F, forms["Fs"], forms["Ft"])
         g = self.bc_values(self._load)[self._bc_owned_sel]
         F.array[self._bc_owned] = x.array_r[self._bc_owned] - g
         self.timers["residual"] += time.perf_counter() - t0
@@ -315,12 +361,17 @@ class CoupledSystem:
         self._set_state(x)
         self.tow.update_tangent_force()
         J.zeroEntries()
+        forms = self._newton_forms
         if self._Js_csr is None:
-            self._Js_csr = CsrAssembly(self.Js_form, J, self._Js_parts)
+            if forms is None:
+                self._Js_csr = CsrAssembly(self.Js_form, J, self._Js_parts)
+            else:  # J keeps the full pattern: the nodal terms' blocks go on every node
+                CsrAssembly(self.Js_form, J).insert_zeros(J)
+                self._Js_csr = CsrAssembly(forms["Js"], J, forms["Js_parts"])
         self._Js_csr.insert(J)
         J.assemble()
         self.Jt.zeroEntries()
-        fem_petsc.assemble_matrix(self.Jt, self.Jt_form)
+        fem_petsc.assemble_matrix(self.Jt, self.Jt_form if forms is None else forms["Jt"])
         self.Jt.assemble()
         if self._PtJP is None:
             self._PtJP = self.Jt.ptap(self.P)

@@ -1,0 +1,184 @@
+"""Assembly on a fundamental domain of a symmetry group, for Newton on its subspace.
+
+On the symmetric subspace u = S ũ (:mod:`.reduction`) of a finite group of rigid maps g
+that map the mesh onto itself (cells onto cells, facets onto facets), the element vector
+of the image cell g(c) is the element vector of c mapped by g: F_g(c) = G F_c, with G the
+orthogonal map of the nodal values, and G S = S. So Sᵀ F_g(c) = Sᵀ F_c, and the reduced
+residual needs one cell of each orbit, counted as many times as the orbit has cells:
+
+    Sᵀ F = Σ_c Sᵀ F_c = Σ_{c ∈ R} w_c Sᵀ F_c,     Sᵀ J S = Σ_{c ∈ R} w_c Sᵀ J_c S,
+
+R holding one representative of each orbit and w_c the orbit's size. The element
+computation must be equivariant (the same law at c and g(c), the quadrature mapped onto
+itself), which the checkerboard's diagonal mirrors are: they map each tow family onto
+itself. On the drape's two diagonal mirrors (and their product, the 180° rotation)
+a generic cell's orbit has 4 cells, so the forms run over about a quarter of the cells;
+the sums differ from the full assembly's only in the rounding (the order of the terms).
+The full vector F of the restricted forms is not the residual (only Sᵀ F is): it is for
+Newton on the reduced system only, and reactions keep the full forms.
+
+Orbits are found from the entities' reference vertex coordinates, quantised to
+``quantum`` (each coordinate must lie within a tenth of it of a multiple, else
+ValueError): an entity's key is its sorted quantised vertices, the orbit the distinct keys
+of its images, and the representative the entity whose key is the smallest. The choice
+depends on geometry only, not on the partition. Units: none.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import ufl
+
+from .. import compat
+
+import dolfinx.fem as fem  # isort: skip
+import dolfinx.mesh as dmesh  # isort: skip
+
+__all__ = ["FundamentalDomain", "orbit_weights", "restrict_form"]
+
+
+def orbit_weights(points: np.ndarray, maps, quantum: float) -> np.ndarray:
+    """Orbit weights of entities under a group of point maps.
+
+    Args:
+        points: (n, k, 2) reference vertex coordinates of n entities (plan, in).
+        maps: the group's point maps ``p -> g p``, each taking and returning (..., 2)
+            arrays of plan coordinates (the identity need not be included).
+        quantum: the coordinates' resolution (in).
+
+    Returns:
+        (n,) int: the orbit's size for the representative of each orbit, 0 for the other
+        entities.
+    """
+    points = np.asarray(points, float)
+    if points.ndim != 3 or points.shape[2] != 2:
+        raise ValueError(f"points: shape {points.shape}, must be (n, k, 2)")
+
+    def key(p):
+        s = p / quantum
+        q = np.rint(s)
+        if len(q) and np.abs(s - q).max() > 0.1:
+            raise ValueError(
+                f"a vertex coordinate is {np.abs(s - q).max():.2f} quanta off the "
+                f"{quantum:g} in grid: the orbits cannot be matched"
+            )
+        q = q.astype(np.int64)
+        # each vertex as one integer, then the vertices sorted: a key per entity
+        code = q[..., 0] * (2 * int(np.abs(q).max(initial=0)) + 3) + q[..., 1]
+        code.sort(axis=1)
+        return code
+
+    own = key(points)
+    images = [key(np.asarray(g(points), float)) for g in maps]
+    weights = np.zeros(len(points), np.int64)
+    for i in range(len(points)):
+        k = tuple(own[i])
+        orbit = {k, *(tuple(img[i]) for img in images)}
+        if k == min(orbit):
+            weights[i] = len(orbit)
+    return weights
+
+
+def _points_2d(mesh, dim: int, entities: np.ndarray) -> np.ndarray:
+    """(n, k, 2) plan coordinates of the entities' vertices."""
+    if dim == mesh.topology.dim:
+        nodes = compat.geometry_dofmap(mesh)[entities]
+    else:
+        nodes = dmesh.entities_to_geometry(mesh, dim, entities.astype(np.int32))
+    return mesh.geometry.x[nodes][..., :2]
+
+
+class FundamentalDomain:
+    """One representative of each orbit of the membrane's cells and interior facets and
+    of the tow mesh's cells, with the orbit sizes as weights (see the module).
+
+    Args:
+        membrane, tows: the two meshes (sharing nodes).
+        maps: the group's point maps, as for :func:`orbit_weights`.
+        quantum: coordinate resolution for matching images (in).
+
+    Attributes:
+        counts: (membrane cells, interior facets, tow cells) assembled on this rank,
+            against the owned ones (for reports).
+    """
+
+    TAG = 1
+
+    def __init__(self, membrane, tows, maps, quantum: float):
+        self.maps = maps
+        self.counts = {}
+        self.membrane = self._cells(membrane, "membrane", quantum)
+        self.tows = self._cells(tows, "tows", quantum)
+        self.facets = self._facets(membrane, quantum)
+
+    def _cells(self, mesh, name, quantum):
+        tdim = mesh.topology.dim
+        imap = mesh.topology.index_map(tdim)
+        n = imap.size_local
+        # every local cell, ghosts too (the weight is geometric: no exchange needed)
+        cells = np.arange(n + imap.num_ghosts, dtype=np.int32)
+        w = orbit_weights(_points_2d(mesh, tdim, cells), self.maps, quantum)
+        keep = np.flatnonzero(w[:n] > 0).astype(np.int32)
+        self.counts[name] = (len(keep), n)
+        tags = dmesh.meshtags(mesh, tdim, keep, np.full(len(keep), self.TAG, np.int32))
+        weight = fem.Function(fem.functionspace(mesh, ("DG", 0)), name=f"{name}_orbit_size")
+        weight.x.array[weight.function_space.dofmap.list[cells, 0]] = w.astype(float)
+        return tags, weight
+
+    def _facets(self, mesh, quantum):
+        fdim = mesh.topology.dim - 1
+        mesh.topology.create_entities(fdim)
+        mesh.topology.create_connectivity(fdim, mesh.topology.dim)
+        n = mesh.topology.index_map(fdim).size_local
+        facets = np.arange(n, dtype=np.int32)
+        w = orbit_weights(_points_2d(mesh, fdim, facets), self.maps, quantum)
+        keep = np.flatnonzero(w > 0).astype(np.int32)
+        self.counts["facets"] = (len(keep), n)
+        # the same integrals on every rank: the weights any rank has
+        self.facet_weights = sorted(set().union(*mesh.comm.allgather(set(w[keep].tolist()))))
+        return dmesh.meshtags(mesh, fdim, keep, w[keep].astype(np.int32))
+
+    def restrict_membrane(self, form: ufl.Form) -> ufl.Form:
+        """The membrane form on the representatives (cell and interior-facet integrals,
+        the only kinds the membrane's laws have), weighted by the orbit sizes."""
+        tags, weight = self.membrane
+        return restrict_form(form, tags, weight, self.facets, self.facet_weights)
+
+    def restrict_tows(self, form: ufl.Form) -> ufl.Form:
+        """The tow form on the representatives, weighted by the orbit sizes."""
+        tags, weight = self.tows
+        return restrict_form(form, tags, weight, None, ())
+
+
+def restrict_form(form: ufl.Form, cell_tags, cell_weight, facet_tags, facet_weights) -> ufl.Form:
+    """``form``'s integrals over the tagged entities only, weighted: cell integrals over
+    ``cell_tags``'s cells (tag :attr:`FundamentalDomain.TAG`) times the DG0
+    ``cell_weight``, interior-facet integrals over ``facet_tags``'s facets, one per
+    weight w in ``facet_weights`` over the facets tagged w, times w. Other integral
+    types, or integrals already restricted to a subdomain, raise ValueError (the forms
+    here have none)."""
+    out = []
+    for itg in form.integrals():
+        kind = itg.integral_type()
+        if itg.subdomain_id() not in ("everywhere", "otherwise"):
+            raise ValueError(f"restrict_form: an integral on subdomain {itg.subdomain_id()}")
+        if kind == "cell":
+            out.append(
+                itg.reconstruct(
+                    integrand=cell_weight * itg.integrand(),
+                    subdomain_id=FundamentalDomain.TAG,
+                    subdomain_data=cell_tags,
+                )
+            )
+        elif kind == "interior_facet" and facet_tags is not None:
+            for w in facet_weights:
+                out.append(
+                    itg.reconstruct(
+                        integrand=float(w) * itg.integrand(),
+                        subdomain_id=int(w),
+                        subdomain_data=facet_tags,
+                    )
+                )
+        else:
+            raise ValueError(f"restrict_form: a {kind} integral cannot be restricted")
+    return ufl.Form(out)

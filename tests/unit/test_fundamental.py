@@ -1,0 +1,136 @@
+"""Assembly on a fundamental domain (``solver/fundamental.py``): orbit weights of a grid's
+cells, edges and diagonals under the checkerboard's exact symmetries, and the drape's
+reduced residual and Jacobian assembled on a quarter of the blank against the whole.
+Serial and under ``mpiexec -n 2``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from dolfinx_preform.cases.drape import EXACT_SYMMETRIES, SYMMETRIES, Drape
+from dolfinx_preform.config import load_case
+from dolfinx_preform.solver.fundamental import orbit_weights
+
+L = 4.0
+
+
+def _maps():
+    def plan_map(f):
+        return lambda P: np.stack(f((P[..., 0], P[..., 1]), L, L), axis=-1)
+
+    return [plan_map(SYMMETRIES[name][0]) for name in EXACT_SYMMETRIES]
+
+
+def _grid_entities(n: int):
+    """An n × n grid of squares on [0, L]²: its cells (4 corners), edges (2 ends) and the
+    cells' two diagonals (2 ends each), as (m, k, 2) coordinate arrays."""
+    h = L / n
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    x0, y0 = (j * h).ravel(), (i * h).ravel()
+    corners = [(x0, y0), (x0 + h, y0), (x0 + h, y0 + h), (x0, y0 + h)]
+    cells = np.stack([np.stack(c, -1) for c in corners], axis=1)
+    k, m = np.meshgrid(np.arange(n + 1), np.arange(n), indexing="ij")
+    a, b = (m * h).ravel(), (k * h).ravel()
+    horizontal = np.stack([np.stack([a, b], -1), np.stack([a + h, b], -1)], axis=1)
+    vertical = np.stack([np.stack([b, a], -1), np.stack([b, a + h], -1)], axis=1)
+    diagonals = np.concatenate([cells[:, [0, 2]], cells[:, [1, 3]]])
+    return {"cells": cells, "edges": np.concatenate([horizontal, vertical]), "tows": diagonals}
+
+
+def _brute_orbits(points: np.ndarray) -> list[set[int]]:
+    """Orbits by matching every image against every entity (exact grid coordinates)."""
+    keys = [frozenset(map(tuple, np.round(p, 9))) for p in points]
+    index = {k: e for e, k in enumerate(keys)}
+    assert len(index) == len(points)
+    orbits, seen = [], set()
+    for e, p in enumerate(points):
+        if e in seen:
+            continue
+        orbit = {e} | {index[frozenset(map(tuple, np.round(g(p), 9)))] for g in _maps()}
+        seen |= orbit
+        orbits.append(orbit)
+    return orbits
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 8])
+@pytest.mark.parametrize("kind", ["cells", "edges", "tows"])
+def test_each_orbit_has_one_representative_weighted_by_its_size(n, kind):
+    """Every orbit of the grid's entities under the two diagonal mirrors and the 180°
+    rotation has exactly one entity with a weight, and the weight is the orbit's size
+    (so the weights add up to the number of entities); checked against orbits found by
+    brute-force matching."""
+    points = _grid_entities(n)[kind]
+    w = orbit_weights(points, _maps(), quantum=L / n / 1000)
+    assert w.sum() == len(points)
+    for orbit in _brute_orbits(points):
+        reps = [e for e in orbit if w[e] > 0]
+        assert len(reps) == 1
+        assert w[reps[0]] == len(orbit)
+
+
+def test_the_weights_do_not_depend_on_the_entity_order():
+    """The representative is chosen by geometry: entities and their vertices shuffled,
+    the same entities carry the same weights."""
+    points = _grid_entities(6)["cells"]
+    rng = np.random.default_rng(1)
+    perm = rng.permutation(len(points))
+    shuffled = points[perm][:, rng.permutation(4)]
+    w = orbit_weights(points, _maps(), quantum=L / 6000)
+    np.testing.assert_array_equal(orbit_weights(shuffled, _maps(), quantum=L / 6000), w[perm])
+
+
+def test_coordinates_off_the_grid_are_refused():
+    points = _grid_entities(2)["cells"] + 0.3e-3  # 0.3 quanta of 1e-3 in off
+    with pytest.raises(ValueError, match=r"quanta off the 0\.001 in grid"):
+        orbit_weights(points, _maps(), quantum=1e-3)
+
+
+def _drape(fundamental: bool) -> Drape:
+    sets = {
+        "mesh.cell": "0.5",
+        "medium.bending_stiffness": "3.4e-6",
+        "tools.friction": "0.3",
+        "solver.fundamental_domain": str(fundamental).lower(),
+    }
+    return Drape(load_case("drape", overrides=[f"{k}={v}" for k, v in sets.items()]))
+
+
+def _reduced_system(run: Drape):
+    """Sᵀ F and Sᵀ J S at a fixed symmetric state (smooth in the reduced coordinates,
+    0.02 in at most, the punch touching the pole), with the contact's nodal terms."""
+    red, sys_ = run.reduction, run.system
+    sys_.nodal_terms = [run.contact]
+    xr = red.create_vector()
+    r0, r1 = xr.getOwnershipRange()
+    xr.array[:] = 0.02 * np.sin(0.7 * np.arange(r0, r1))
+    x = sys_.create_vector()
+    red.expand(xr, x)
+    F = x.duplicate()
+    sys_.residual(None, x, F)
+    Fr = red.create_vector()
+    red.S.multTranspose(F, Fr)
+    sys_.jacobian(None, x, sys_.J, sys_.J)
+    return Fr, sys_.J.ptap(red.S)
+
+
+def test_the_quarter_blank_assembles_the_whole_reduced_system():
+    """With the symmetry eliminated, Newton's residual and Jacobian assembled on the
+    quarter blank (``solver.fundamental_domain``, the default) are the whole blank's
+    Sᵀ F and Sᵀ J S to the rounding, with the hinge bending (interior facets), tows and
+    friction in. On the 16 × 16 cells of cell 1/2 in, the 32 cells on the diagonals pair
+    up (16 orbits of 2) and the other 224 make 56 orbits of 4: 72 cells assembled."""
+    quarter, whole = _drape(True), _drape(False)
+    assert whole.domain is None
+    comm = MPI.COMM_WORLD
+    assert comm.allreduce(quarter.domain.counts["membrane"][0]) == 72
+    assert comm.allreduce(quarter.domain.counts["membrane"][1]) == 256
+    Fq, Jq = _reduced_system(quarter)
+    Fw, Jw = _reduced_system(whole)
+    assert Fw.norm() > 1e-3  # a state that loads the blank
+    Fq.axpy(-1.0, Fw)
+    assert Fq.norm() < 1e-12 * Fw.norm()
+    scale = Jw.norm()
+    Jq.axpy(-1.0, Jw)
+    assert Jq.norm() < 1e-12 * scale
