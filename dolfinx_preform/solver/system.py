@@ -130,16 +130,6 @@ class CsrAssembly:
             addv=PETSc.InsertMode.INSERT_VALUES,
         )
 
-    def insert_zeros(self, J: PETSc.Mat) -> None:
-        """Insert zeros at the form's pattern into J (fixes J's nonzero structure at its
-        next assembly, for a J then filled from a form with a smaller pattern)."""
-        J.setValuesCSR(
-            self._indptr,
-            self._indices,
-            np.zeros(self._nnz),
-            addv=PETSc.InsertMode.INSERT_VALUES,
-        )
-
     def refresh(self) -> None:
         """Assemble the lagged part again at the next :meth:`insert`."""
         self._kept = None
@@ -362,14 +352,6 @@ class CoupledSystem:
         self.tow.update_tangent_force()
         J.zeroEntries()
         forms = self._newton_forms
-        if self._Js_csr is None:
-            if forms is None:
-                self._Js_csr = CsrAssembly(self.Js_form, J, self._Js_parts)
-            else:  # J keeps the full pattern: the nodal terms' blocks go on every node
-                CsrAssembly(self.Js_form, J).insert_zeros(J)
-                self._Js_csr = CsrAssembly(forms["Js"], J, forms["Js_parts"])
-        self._Js_csr.insert(J)
-        J.assemble()
         self.Jt.zeroEntries()
         fem_petsc.assemble_matrix(self.Jt, self.Jt_form if forms is None else forms["Jt"])
         self.Jt.assemble()
@@ -377,6 +359,14 @@ class CoupledSystem:
             self._PtJP = self.Jt.ptap(self.P)
         else:
             self.Jt.ptap(self.P, result=self._PtJP)
+        if self._Js_csr is None:
+            if forms is None:
+                self._Js_csr = CsrAssembly(self.Js_form, J, self._Js_parts)
+            else:
+                self._restricted_pattern(J)
+                self._Js_csr = CsrAssembly(forms["Js"], J, forms["Js_parts"])
+        self._Js_csr.insert(J)
+        J.assemble()
         J.axpy(1.0, self._PtJP, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         if self.nodal_terms:
             with x.localForm() as xl:
@@ -385,6 +375,21 @@ class CoupledSystem:
             J.assemble()
         J.zeroRowsColumns(self._bc_rows_global, diag=1.0)
         self.timers["jacobian"] += time.perf_counter() - t0
+
+    def _restricted_pattern(self, J: PETSc.Mat) -> None:
+        """J's nonzero pattern on a fundamental domain (:meth:`restrict`), fixed at its
+        first assembly, which drops the preallocated entries nothing was put into: the
+        representatives' shells (inserted after it), the tows' Pᵀ J_t P and a 3 × 3
+        block on every owned node (the nodal terms' contact and inertia reach every
+        node). About a third of the whole blank's, so the reduced system's PtAP and J's
+        other operations cost about a third."""
+        insert = PETSc.InsertMode.INSERT_VALUES  # zeros, before the shells' values
+        indptr, indices, _ = self._PtJP.getValuesCSR()
+        J.setValuesCSR(indptr, indices, np.zeros(len(indices)), addv=insert)
+        imap = self.Vs.dofmap.index_map
+        r0 = imap.local_range[0]
+        nodes = np.arange(r0, r0 + imap.size_local, dtype=PETSc.IntType).reshape(-1, 1)
+        J.setValuesBlockedRCV(nodes, nodes, np.zeros((len(nodes), 3, 3)), addv=insert)
 
     # -- measures -------------------------------------------------------------------------
     def reaction(self, dofs_local: np.ndarray) -> float:
