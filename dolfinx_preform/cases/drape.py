@@ -343,7 +343,11 @@ class Drape:
         limit = self.case.solver.contact_step_limit
         if limit == 0.0:
             return None
-        return lambda x, dx: self.contact.step_scale(x.array_r, dx.array_r, self._load, limit)
+        # on a fundamental domain, its nodes: u and du keep the symmetry
+        nodes = None if self.domain is None else self.system.node_weights[0]
+        return lambda x, dx: self.contact.step_scale(
+            x.array_r, dx.array_r, self._load, limit, nodes
+        )
 
     def _symmetry(self):
         X, c, h = self.nodes.X, self.center, self.spec.hx

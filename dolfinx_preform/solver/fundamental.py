@@ -106,6 +106,7 @@ class FundamentalDomain:
 
     def __init__(self, membrane, tows, maps, quantum: float):
         self.maps = maps
+        self.quantum = quantum
         self.counts = {}
         self.membrane = self._cells(membrane, "membrane", quantum)
         self.tows = self._cells(tows, "tows", quantum)
@@ -137,6 +138,13 @@ class FundamentalDomain:
         # the same integrals on every rank: the weights any rank has
         self.facet_weights = sorted(set().union(*mesh.comm.allgather(set(w[keep].tolist()))))
         return dmesh.meshtags(mesh, fdim, keep, w[keep].astype(np.int32))
+
+    def node_weights(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes, w): the indices of the representatives among the points X (n, 2 or
+        3; e.g. a rank's owned nodes) and their orbit sizes."""
+        w = orbit_weights(np.asarray(X, float)[:, None, :2], self.maps, self.quantum)
+        nodes = np.flatnonzero(w > 0)
+        return nodes, w[nodes].astype(float)
 
     def restrict_membrane(self, form: ufl.Form) -> ufl.Form:
         """The membrane form on the representatives (cell and interior-facet integrals,

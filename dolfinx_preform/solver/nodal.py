@@ -113,14 +113,36 @@ class _Term:
         """(f, K): per owned node, (n, 3) and (n, 3, 3)."""
         raise NotImplementedError  # pragma: no cover
 
-    def add_residual(self, u: np.ndarray, F: np.ndarray, load: float):
-        f, _ = self.forces(u, load)
-        F[: 3 * self.nodes.n_owned] += f.ravel()
+    def forces_at(self, u: np.ndarray, load: float, nodes: np.ndarray):
+        """(f, K) at the owned nodes ``nodes`` (local indices) only."""
+        f, K = self.forces(u, load)
+        return f[nodes], K[nodes]
 
-    def add_jacobian(self, u: np.ndarray, J: PETSc.Mat, load: float):
-        _, K = self.forces(u, load)
+    def add_residual(self, u: np.ndarray, F: np.ndarray, load: float, weights=None):
+        """Add f to F. ``weights`` = (nodes, w): only at those owned nodes, times w (one
+        node of each orbit of a symmetry, times its size; see
+        :class:`~.fundamental.FundamentalDomain`: the reduced Sᵀ F is the same)."""
+        n = self.nodes.n_owned
+        if weights is None:
+            f, _ = self.forces(u, load)
+            F[: 3 * n] += f.ravel()
+            return
+        nodes, w = weights
+        f, _ = self.forces_at(u, load, nodes)
+        F[: 3 * n].reshape(-1, 3)[nodes] += w[:, None] * f
+
+    def add_jacobian(self, u: np.ndarray, J: PETSc.Mat, load: float, weights=None):
+        """Add the blocks K to J (``weights`` as for :meth:`add_residual`)."""
+        if weights is None:
+            _, K = self.forces(u, load)
+            glob = self.nodes.global_nodes
+        else:
+            nodes, w = weights
+            _, K = self.forces_at(u, load, nodes)
+            K = w[:, None, None] * K
+            glob = self.nodes.global_nodes[nodes]
         sel = np.abs(K).reshape(len(K), -1).max(axis=1) > 0.0
-        add_blocks(J, self.nodes.global_nodes[sel], K[sel])
+        add_blocks(J, glob[sel], K[sel])
 
 
 class PenaltyContact(_Term):
@@ -257,11 +279,20 @@ class PenaltyContact(_Term):
         return g < 0.5 * self.smoothing
 
     def forces(self, u, load):
-        key = (load, u[: 3 * self.nodes.n_owned].tobytes())
+        return self._forces(u, load, None)
+
+    def forces_at(self, u, load, nodes):
+        return self._forces(u, load, nodes)
+
+    def _forces(self, u, load, nodes):
+        """(f, K) at the owned nodes ``nodes`` (local indices; None: all of them)."""
+        key = (load, nodes is None, u[: 3 * self.nodes.n_owned].tobytes())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        x = self.nodes.positions(u)
-        a = self.nodes.area
+        x_all = self.nodes.positions(u)
+        idx = np.arange(len(x_all)) if nodes is None else np.asarray(nodes)
+        x = x_all[idx]
+        a = self.nodes.area[idx]
         f = np.zeros_like(x)
         K = np.zeros((len(x), 3, 3))
         for ti, (_tool, g, n, H) in enumerate(self._tool_terms(x, load)):
@@ -276,7 +307,7 @@ class PenaltyContact(_Term):
                 dphi[:, None, None] * na[:, :, None] * na[:, None, :] - phi[:, None, None] * H[act]
             )
             if self.mu > 0.0:
-                ft, Kt = self._friction(ti, act, x, na, H[act], ka, phi, dphi)
+                ft, Kt = self._friction(ti, idx[act], x_all, na, H[act], ka, phi, dphi)
                 f[act] += ft
                 K[act] += Kt
         self._cache = (key, (f, K))
@@ -318,7 +349,9 @@ class PenaltyContact(_Term):
         K -= self.mu * (ka * dphi)[:, None, None] * (t[:, :, None] * n[:, None, :])
         return f, K
 
-    def step_scale(self, u: np.ndarray, du: np.ndarray, load: float, limit: float) -> float:
+    def step_scale(
+        self, u: np.ndarray, du: np.ndarray, load: float, limit: float, nodes=None
+    ) -> float:
         """The largest α ≤ 1 for which the update u + α du takes no owned node deeper
         than ``limit`` (in) into a tool it does not touch now (g > δ/2: no contact force
         and no contact tangent from that tool), the gap interpolated linearly between u
@@ -332,11 +365,16 @@ class PenaltyContact(_Term):
         Why: Newton's tangent knows nothing of a tool that a node does not touch yet, so
         an update can plunge the node deep into it (measured on the thesis drape: 8e-3 in
         at the holder's rim in one iteration), and the next one pulls it back out again;
-        the attempt then cycles and is cut back."""
+        the attempt then cycles and is cut back.
+
+        ``nodes``: only these owned nodes (local indices), e.g. one of each orbit of a
+        symmetry that u and du keep."""
         if not limit > 0.0:
             raise ValueError(f"limit = {limit!r}: must be > 0 in")
         x0 = self.nodes.positions(u)
         x1 = x0 + du[: 3 * self.nodes.n_owned].reshape(-1, 3)
+        if nodes is not None:
+            x0, x1 = x0[nodes], x1[nodes]
         alpha = 1.0
         for tool in self.tools:
             g0, g1 = tool.distance(x0, load), tool.distance(x1, load)
@@ -398,9 +436,12 @@ class BackwardEulerInertia(_Term):
         self.dt = float(dt)
 
     def forces(self, u, load):
-        uu = u[: 3 * self.nodes.n_owned].reshape(-1, 3)
-        c = self.m / self.dt**2
-        f = c * (uu - self.u_n - self.dt * self.v_n)
+        return self.forces_at(u, load, slice(None))
+
+    def forces_at(self, u, load, nodes):
+        uu = u[: 3 * self.nodes.n_owned].reshape(-1, 3)[nodes]
+        c = self.m[nodes] / self.dt**2
+        f = c * (uu - self.u_n[nodes] - self.dt * self.v_n[nodes])
         K = np.zeros((len(uu), 3, 3))
         K[:, [0, 1, 2], [0, 1, 2]] = c
         return f, K
@@ -492,7 +533,9 @@ class PairPenalty(_Term):
         U = self._all_u(u)
         return U[self.a] - np.einsum("mij,mj->mi", self.maps, U[self.b])
 
-    def add_residual(self, u, F, load):
+    def add_residual(self, u, F, load, weights=None):
+        if weights is not None:
+            raise ValueError("PairPenalty: the ties are not assembled on a fundamental domain")
         r = self.k * self.violation(u)
         f = np.zeros((self.nodes.n_owned, 3))
         ia, ib = self._own_a, self._own_b
@@ -500,7 +543,9 @@ class PairPenalty(_Term):
         np.add.at(f, self.b[ib] - self.r0, -np.einsum("mji,mj->mi", self.maps[ib], r[ib]))
         F[: 3 * self.nodes.n_owned] += f.ravel()
 
-    def add_jacobian(self, u, J, load):
+    def add_jacobian(self, u, J, load, weights=None):
+        if weights is not None:
+            raise ValueError("PairPenalty: the ties are not assembled on a fundamental domain")
         J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
         if len(self._rows):
             J.setValuesBlockedRCV(

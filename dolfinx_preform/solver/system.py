@@ -193,6 +193,7 @@ class CoupledSystem:
         #: the forms Newton's callbacks assemble (:meth:`restrict`: on a fundamental
         #: domain); ``Fs_form`` and the others stay the full ones (reactions)
         self._newton_forms = None
+        self.node_weights = None
         self.domain = None
         self.tow = TowLaw(
             preform.tows,
@@ -240,13 +241,14 @@ class CoupledSystem:
         )
 
     def restrict(self, domain) -> None:
-        """Newton's residual and Jacobian callbacks assemble the membrane and tow forms on
-        ``domain``'s representatives only, weighted by the orbit sizes
-        (:class:`.fundamental.FundamentalDomain`): valid for Newton on the symmetric
-        subspace only (:class:`.newton.NewtonSolver` with its ``reduction``), where
-        Sᵀ F and Sᵀ J S are the full ones to the rounding. The nodal terms stay whole;
-        :meth:`assemble_unconstrained_residual` and :meth:`reaction` keep the full
-        forms. Call before the first Jacobian."""
+        """Newton's residual and Jacobian callbacks assemble the membrane and tow forms,
+        and the nodal terms, on ``domain``'s representatives only, weighted by the orbit
+        sizes (:class:`.fundamental.FundamentalDomain`): valid for Newton on the
+        symmetric subspace only (:class:`.newton.NewtonSolver` with its ``reduction``),
+        where Sᵀ F and Sᵀ J S are the full ones to the rounding (the nodal terms must
+        be equivariant too: tools the symmetries map onto themselves).
+        :meth:`assemble_unconstrained_residual` and :meth:`reaction` keep the whole
+        blank. Call before the first Jacobian."""
         if self._Js_csr is not None:
             raise RuntimeError("restrict: the Jacobian was assembled already")
         du = ufl.TrialFunction(self.Vs)
@@ -261,6 +263,8 @@ class CoupledSystem:
             "Ft": fem.form(Ft),
             "Jt": fem.form(Jt),
         }
+        n = self.Vs.dofmap.index_map.size_local
+        self.node_weights = domain.node_weights(self.Vs.tabulate_dof_coordinates()[:n])
         self.domain = domain
 
     def begin_solve(self):
@@ -316,7 +320,7 @@ class CoupledSystem:
         """F = F_s + Pᵀ F_t at x, before Dirichlet rows are replaced (reactions)."""
         self._assemble_residual(x, F, self.Fs_form, self.Ft_form)
 
-    def _assemble_residual(self, x: PETSc.Vec, F: PETSc.Vec, Fs_form, Ft_form):
+    def _assemble_residual(self, x: PETSc.Vec, F: PETSc.Vec, Fs_form, Ft_form, weights=None):
         self._set_state(x)
         with F.localForm() as fl:
             fl.set(0.0)
@@ -330,7 +334,10 @@ class CoupledSystem:
         if self.nodal_terms:
             with x.localForm() as xl, F.localForm() as fl:
                 for term in self.nodal_terms:
-                    term.add_residual(xl.array_r, fl.array, self._load)
+                    if weights is None:
+                        term.add_residual(xl.array_r, fl.array, self._load)
+                    else:
+                        term.add_residual(xl.array_r, fl.array, self._load, weights)
 
     # -- SNES callbacks -------------------------------------------------------------------
     def residual(self, snes, x: PETSc.Vec, F: PETSc.Vec):
@@ -340,7 +347,7 @@ class CoupledSystem:
         if forms is None:
             self.assemble_unconstrained_residual(x, F)
         else:
-            self._assemble_residual(x, F, forms["Fs"], forms["Ft"])
+            self._assemble_residual(x, F, forms["Fs"], forms["Ft"], self.node_weights)
         g = self.bc_values(self._load)[self._bc_owned_sel]
         F.array[self._bc_owned] = x.array_r[self._bc_owned] - g
         self.timers["residual"] += time.perf_counter() - t0
@@ -371,7 +378,10 @@ class CoupledSystem:
         if self.nodal_terms:
             with x.localForm() as xl:
                 for term in self.nodal_terms:
-                    term.add_jacobian(xl.array_r, J, self._load)
+                    if forms is None:
+                        term.add_jacobian(xl.array_r, J, self._load)
+                    else:
+                        term.add_jacobian(xl.array_r, J, self._load, self.node_weights)
             J.assemble()
         J.zeroRowsColumns(self._bc_rows_global, diag=1.0)
         self.timers["jacobian"] += time.perf_counter() - t0

@@ -99,9 +99,10 @@ def _drape(fundamental: bool) -> Drape:
 
 def _reduced_system(run: Drape):
     """Sᵀ F and Sᵀ J S at a fixed symmetric state (smooth in the reduced coordinates,
-    0.02 in at most, the punch touching the pole), with the contact's nodal terms."""
+    0.02 in at most, the punch touching the pole), with the contact's and the inertia's
+    nodal terms."""
     red, sys_ = run.reduction, run.system
-    sys_.nodal_terms = [run.contact]
+    sys_.nodal_terms = [run.contact, run.inertia]
     xr = red.create_vector()
     r0, r1 = xr.getOwnershipRange()
     xr.array[:] = 0.02 * np.sin(0.7 * np.arange(r0, r1))
@@ -118,14 +119,18 @@ def _reduced_system(run: Drape):
 def test_the_quarter_blank_assembles_the_whole_reduced_system():
     """With the symmetry eliminated, Newton's residual and Jacobian assembled on the
     quarter blank (``solver.fundamental_domain``, the default) are the whole blank's
-    Sᵀ F and Sᵀ J S to the rounding, with the hinge bending (interior facets), tows and
-    friction in. On the 16 × 16 cells of cell 1/2 in, the 32 cells on the diagonals pair
-    up (16 orbits of 2) and the other 224 make 56 orbits of 4: 72 cells assembled."""
+    Sᵀ F and Sᵀ J S to the rounding, with the hinge bending (interior facets), tows,
+    friction and inertia in. On the 16 × 16 cells of cell 1/2 in, the 32 cells on the
+    diagonals pair up (16 orbits of 2) and the other 224 make 56 orbits of 4: 72 cells
+    assembled; of the 17² nodes, the centre is alone, the 32 others on the diagonals
+    pair up and the other 256 make 64 orbits of 4: 81 nodes."""
     quarter, whole = _drape(True), _drape(False)
     assert whole.domain is None
     comm = MPI.COMM_WORLD
     assert comm.allreduce(quarter.domain.counts["membrane"][0]) == 72
     assert comm.allreduce(quarter.domain.counts["membrane"][1]) == 256
+    assert comm.allreduce(len(quarter.system.node_weights[0])) == 81
+    assert comm.allreduce(quarter.system.node_weights[1].sum()) == 17**2
     Fq, Jq = _reduced_system(quarter)
     Fw, Jw = _reduced_system(whole)
     assert Fw.norm() > 1e-3  # a state that loads the blank
