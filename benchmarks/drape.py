@@ -1,6 +1,7 @@
 """Benchmark: the thesis hemisphere drape (issue 4), run implicitly end to end.
 
-    .venv/bin/python benchmarks/drape.py [--cell 1/6] [--to 2.5] [--set KEY=VALUE ...]
+    .venv/bin/python benchmarks/drape.py [--cell 1/6] [--to 2.5] [--config FILE]
+        [--set KEY=VALUE ...]
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/drape.py
 
 Runs the drape case (the thesis case by default, :class:`~dolfinx_preform.cases.drape.Drape`)
@@ -51,12 +52,13 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--cell", default="1/6")
     p.add_argument("--to", type=float, default=2.5)
+    p.add_argument("--config", default=None, help="a case file (as preform run --config)")
     p.add_argument("--set", action="append", default=[])
     p.add_argument("--budget", type=float, default=None, help="stop after this many s")
     args = p.parse_args()
     cell = float(Fraction(args.cell))
     sets = [f"mesh.cell={cell!r}", f"loading.max_penetration={args.to!r}", *args.set]
-    case = load_case("drape", overrides=sets)
+    case = load_case("drape", config=args.config, overrides=sets)
     run = Drape(case, comm)
     t_setup = run.newton.solve_time
 
@@ -92,6 +94,10 @@ def main():
         # resolved: true by default on the square implicit blank since session 17 (records
         # without this key ran with it false unless their sets say otherwise)
         "impose_symmetry": case.solver.impose_symmetry,
+        "config": args.config,
+        # Newton on a quarter of the blank (session 18; records without this key
+        # assembled the whole blank)
+        "fundamental_domain": run.domain is not None,
         "ranks": comm.size,
         "shells": run.preform.counts()["shells"],
         "trusses": run.preform.counts()["trusses"],
@@ -143,9 +149,13 @@ def main():
     )
     if comm.rank == 0:
         data = json.loads(OUT.read_text()) if OUT.exists() else {}
-        key = f"cell={args.cell} to={args.to:g} np={comm.size} {' '.join(args.set)}".strip()
+        config = f" config={args.config}" if args.config else ""
+        key = f"cell={args.cell} to={args.to:g} np={comm.size}{config} {' '.join(args.set)}"
+        key = key.strip()
         if case.solver.impose_symmetry and not any("impose_symmetry" in s for s in args.set):
             key += " (symmetry imposed by default)"  # not the free run of an older record
+        if run.domain is not None and not any("fundamental_domain" in s for s in args.set):
+            key += " (quarter blank)"  # not an older record's whole-blank assembly
         data[key] = rec
         OUT.write_text(json.dumps(data, indent=1) + "\n")
 

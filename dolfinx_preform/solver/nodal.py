@@ -141,7 +141,7 @@ class _Term:
             _, K = self.forces_at(u, load, nodes)
             K = w[:, None, None] * K
             glob = self.nodes.global_nodes[nodes]
-        sel = np.abs(K).reshape(len(K), -1).max(axis=1) > 0.0
+        sel = np.abs(K).reshape(len(K), 9).max(axis=1, initial=0.0) > 0.0
         add_blocks(J, glob[sel], K[sel])
 
 

@@ -139,3 +139,20 @@ def test_the_quarter_blank_assembles_the_whole_reduced_system():
     scale = Jw.norm()
     Jq.axpy(-1.0, Jw)
     assert Jq.norm() < 1e-12 * scale
+
+
+def test_a_rank_without_representatives_adds_nothing():
+    """A rank may own no node of the quarter blank (at two ranks on the thesis mesh, the
+    partition can leave one rank none): its nodal terms then add nothing, and the
+    step limiter's check over no node limits nothing."""
+    run = _drape(True)
+    u = np.zeros(run.system.u.x.array.size)
+    u[2::3] = -0.01  # every node 0.01 in down: the pole into the punch's top
+    none = (np.empty(0, np.int64), np.empty(0))
+    F = np.zeros_like(u)
+    for term in (run.contact, run.inertia):
+        term.add_residual(u, F, 0.0, none)
+        term.add_jacobian(u, run.system.J, 0.0, none)
+    assert not F.any()
+    assert run.contact.step_scale(u, -u, 0.0, 1e-4, nodes=none[0]) == 1.0
+    assert run.contact.step_scale(u, np.full_like(u, -1.0), 0.0, 1e-4) < 1.0
