@@ -152,9 +152,10 @@ def main():
         config = f" config={args.config}" if args.config else ""
         key = f"cell={args.cell} to={args.to:g} np={comm.size}{config} {' '.join(args.set)}"
         key = key.strip()
-        if case.solver.impose_symmetry and not any("impose_symmetry" in s for s in args.set):
+        given = case.solver.model_fields_set  # by --set or the case file
+        if case.solver.impose_symmetry and "impose_symmetry" not in given:
             key += " (symmetry imposed by default)"  # not the free run of an older record
-        if run.domain is not None and not any("fundamental_domain" in s for s in args.set):
+        if run.domain is not None and "fundamental_domain" not in given:
             key += " (quarter blank)"  # not an older record's whole-blank assembly
         data[key] = rec
         OUT.write_text(json.dumps(data, indent=1) + "\n")
