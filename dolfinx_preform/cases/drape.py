@@ -406,13 +406,17 @@ class Drape:
         return np.concatenate(pairs), np.concatenate(maps)
 
     def _make_measures(self):
-        from ..post.fiber_angle import fiber_angle_field
+        from ..post.fiber_angle import compiled_fiber_angle, fiber_angle_field
 
         pm = self.preform
         mesh = pm.membrane
         D0 = fem.functionspace(mesh, ("DG", 0))
         self.angle = fem.Function(D0, name="fiber_angle")
-        self._fiber_angle = lambda: fiber_angle_field(pm, self.system.u, out=self.angle)
+        expr = compiled_fiber_angle(mesh, self.system.u, D0)
+        self._fiber_angle = lambda: fiber_angle_field(
+            pm, self.system.u, out=self.angle, expression=expr
+        )
+        self._acc = fem.Function(self.system.Vs)  # _node_sum's work space
         n_local = mesh.topology.index_map(2).size_local
         X = mesh.geometry.x[compat.geometry_dofmap(mesh)].mean(axis=1)[:n_local]
         crossing = np.zeros(n_local, bool)
@@ -478,10 +482,14 @@ class Drape:
         cosang = np.einsum("ckj,cj->ck", mean[dofs], nrm)
         ang = np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0))).max(axis=1)
         tol = 1e-3 * self.spec.hx
-        touch = np.zeros(len(x), bool)
+        # the gaps once per node (a shell's corners are its nodes), not per corner
+        nodes, first = np.unique(dofs.ravel(), return_index=True)
+        xn = x.reshape(-1, 3)[first]
+        near_tool = np.zeros(len(nodes), bool)
         for tool in (self.punch, *self.plates):
-            g, _n, _H = tool.gap(x.reshape(-1, 3), self._load)
-            touch |= (g.reshape(-1, 4) <= tol).any(axis=1)
+            g, _n, _H = tool.gap(xn, self._load)
+            near_tool |= g <= tol
+        touch = near_tool[np.searchsorted(nodes, dofs)].any(axis=1)
         near = self._node_sum(dofs, np.repeat(touch[:, None], 3, axis=1).astype(float))[:, 0]
         free = ~(near[dofs] > 0.0).any(axis=1)
         return np.where(free, ang, np.nan)
@@ -496,12 +504,13 @@ class Drape:
     def _node_sum(self, dofs: np.ndarray, per_cell: np.ndarray) -> np.ndarray:
         """Σ over the owned shells at each node (ghosts included, summed over ranks) of
         a 3-vector per shell; (nodes, 3)."""
-        acc = fem.Function(self.system.Vs)
+        acc = self._acc
+        acc.x.array[:] = 0.0
         arr = acc.x.array.reshape(-1, 3)
         np.add.at(arr, dofs.ravel(), np.repeat(per_cell, dofs.shape[1], axis=0))
         acc.x.scatter_reverse(_add())
         acc.x.scatter_forward()
-        return acc.x.array.reshape(-1, 3)
+        return acc.x.array.reshape(-1, 3).copy()
 
     def measures(self, min_jacobian: float | None = None) -> dict[str, float]:
         """The history's measures of the current state; ``min_jacobian``, when the
