@@ -958,10 +958,10 @@ class DrapeSolverConfig(SolverConfig):
     )
     fundamental_domain: bool = _flag(
         True,
-        "with the symmetry eliminated, Newton assembles the shells, hinges and tows of one "
-        "quarter of the blank, each counted as often as the symmetries repeat it (the "
-        "same reduced equations to the rounding, a quarter of the element work); no "
-        "effect otherwise",
+        "with the symmetry eliminated, Newton assembles the shells, hinges, tows and nodal "
+        "terms (contact, inertia) of one quarter of the blank, each counted as often as "
+        "the symmetries repeat it (the same reduced equations to the rounding, a quarter "
+        "of the work); no effect otherwise",
     )
     lagged_tangent: Literal["none", "bending"] = Field(
         "none",
