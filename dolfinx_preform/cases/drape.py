@@ -406,17 +406,17 @@ class Drape:
         return np.concatenate(pairs), np.concatenate(maps)
 
     def _make_measures(self):
-        from ..post.fiber_angle import compiled_fiber_angle, fiber_angle_field
+        from ..post.fiber_angle import fiber_angle_field
 
         pm = self.preform
         mesh = pm.membrane
         D0 = fem.functionspace(mesh, ("DG", 0))
         self.angle = fem.Function(D0, name="fiber_angle")
-        expr = compiled_fiber_angle(mesh, self.system.u, D0)
-        self._fiber_angle = lambda: fiber_angle_field(
-            pm, self.system.u, out=self.angle, expression=expr
-        )
-        self._acc = fem.Function(self.system.Vs)  # _node_sum's work space
+        # the expression is compiled at each call (3 ms on the thesis blank): kept with
+        # the drape, it made the np=2 restart batch (tests/regression/test_[f-r]*.py)
+        # hang, in CI and again here, where rank 0 runs a drape on COMM_SELF while rank
+        # 1 waits (and exit 15 with _node_sum's work function dropped again)
+        self._fiber_angle = lambda: fiber_angle_field(pm, self.system.u, out=self.angle)
         n_local = mesh.topology.index_map(2).size_local
         X = mesh.geometry.x[compat.geometry_dofmap(mesh)].mean(axis=1)[:n_local]
         crossing = np.zeros(n_local, bool)
@@ -504,13 +504,12 @@ class Drape:
     def _node_sum(self, dofs: np.ndarray, per_cell: np.ndarray) -> np.ndarray:
         """Σ over the owned shells at each node (ghosts included, summed over ranks) of
         a 3-vector per shell; (nodes, 3)."""
-        acc = self._acc
-        acc.x.array[:] = 0.0
+        acc = fem.Function(self.system.Vs)
         arr = acc.x.array.reshape(-1, 3)
         np.add.at(arr, dofs.ravel(), np.repeat(per_cell, dofs.shape[1], axis=0))
         acc.x.scatter_reverse(_add())
         acc.x.scatter_forward()
-        return acc.x.array.reshape(-1, 3).copy()
+        return acc.x.array.reshape(-1, 3)
 
     def measures(self, min_jacobian: float | None = None) -> dict[str, float]:
         """The history's measures of the current state; ``min_jacobian``, when the

@@ -28,7 +28,7 @@ from .. import (
 
 import dolfinx.fem as fem  # isort: skip
 
-__all__ = ["compiled_fiber_angle", "fiber_angle_expression", "fiber_angle_field"]
+__all__ = ["fiber_angle_expression", "fiber_angle_field"]
 
 
 def fiber_angle_expression(mesh, u=None):
@@ -52,28 +52,20 @@ def fiber_angle_expression(mesh, u=None):
     return ufl.acos(c) * 180.0 / np.pi
 
 
-def compiled_fiber_angle(mesh, u, V) -> fem.Expression:
-    """:func:`fiber_angle_expression` compiled for interpolation into the DG0 space V."""
-    return fem.Expression(fiber_angle_expression(mesh, u), compat.interpolation_points(V))
-
-
-def fiber_angle_field(
-    preform, u=None, out: fem.Function | None = None, expression=None
-) -> fem.Function:
+def fiber_angle_field(preform, u=None, out: fem.Function | None = None) -> fem.Function:
     """DG0 field of the full fiber angle (deg) at each crossing; NaN on plain shells.
 
     Args:
         preform: a :class:`~dolfinx_preform.mesh.PreformMesh`.
         u: membrane displacement (P1 vector, in); ``None`` for the undeformed preform.
         out: a DG0 function to fill (re-used across load steps), else a new one.
-        expression: the compiled expression of ``u`` on ``out``'s space
-            (:func:`compiled_fiber_angle`), for a caller that evaluates it at every
-            load step (compiling it again costs about 3 ms on the thesis blank).
     """
     mesh = preform.membrane
     if out is None:
         out = fem.Function(fem.functionspace(mesh, ("DG", 0)), name="fiber_angle")
-    expr = expression or compiled_fiber_angle(mesh, u, out.function_space)
+    expr = fem.Expression(
+        fiber_angle_expression(mesh, u), compat.interpolation_points(out.function_space)
+    )
     out.interpolate(expr)
     plain = preform.membrane_cells.find(tags.PLAIN_SHELL)
     out.x.array[out.function_space.dofmap.list[plain].ravel()] = np.nan
