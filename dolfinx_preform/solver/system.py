@@ -193,8 +193,8 @@ class CoupledSystem:
         #: the forms Newton's callbacks assemble (:meth:`restrict`: on a fundamental
         #: domain); ``Fs_form`` and the others stay the full ones (reactions)
         self._newton_forms = None
+        #: (nodes, w) of :meth:`restrict`: the nodal terms' representatives and weights
         self.node_weights = None
-        self.domain = None
         self.tow = TowLaw(
             preform.tows,
             self.u_t,
@@ -265,7 +265,6 @@ class CoupledSystem:
         }
         n = self.Vs.dofmap.index_map.size_local
         self.node_weights = domain.node_weights(self.Vs.tabulate_dof_coordinates()[:n])
-        self.domain = domain
 
     def begin_solve(self):
         """A Newton solve starts: its first Jacobian assembles the lagged part of the
@@ -334,10 +333,7 @@ class CoupledSystem:
         if self.nodal_terms:
             with x.localForm() as xl, F.localForm() as fl:
                 for term in self.nodal_terms:
-                    if weights is None:
-                        term.add_residual(xl.array_r, fl.array, self._load)
-                    else:
-                        term.add_residual(xl.array_r, fl.array, self._load, weights)
+                    term.add_residual(xl.array_r, fl.array, self._load, weights)
 
     # -- SNES callbacks -------------------------------------------------------------------
     def residual(self, snes, x: PETSc.Vec, F: PETSc.Vec):
@@ -378,10 +374,7 @@ class CoupledSystem:
         if self.nodal_terms:
             with x.localForm() as xl:
                 for term in self.nodal_terms:
-                    if forms is None:
-                        term.add_jacobian(xl.array_r, J, self._load)
-                    else:
-                        term.add_jacobian(xl.array_r, J, self._load, self.node_weights)
+                    term.add_jacobian(xl.array_r, J, self._load, self.node_weights)
             J.assemble()
         J.zeroRowsColumns(self._bc_rows_global, diag=1.0)
         self.timers["jacobian"] += time.perf_counter() - t0
