@@ -37,6 +37,10 @@ import dolfinx.mesh as dmesh  # isort: skip
 __all__ = ["FundamentalDomain", "orbit_weights", "restrict_form"]
 
 
+#: Packing base of a quantised vertex (x, y) into one integer key, x · base + y.
+_KEY_BASE = 1 << 31
+
+
 def orbit_weights(points: np.ndarray, maps, quantum: float) -> np.ndarray:
     """Orbit weights of entities under a group of point maps.
 
@@ -62,9 +66,12 @@ def orbit_weights(points: np.ndarray, maps, quantum: float) -> np.ndarray:
                 f"a vertex coordinate is {np.abs(s - q).max():.2f} quanta off the "
                 f"{quantum:g} in grid: the orbits cannot be matched"
             )
+        if len(q) and np.abs(q).max() >= _KEY_BASE // 2:
+            raise ValueError(f"a vertex coordinate is beyond {_KEY_BASE // 2} quanta")
         q = q.astype(np.int64)
-        # each vertex as one integer, then the vertices sorted: a key per entity
-        code = q[..., 0] * (2 * int(np.abs(q).max(initial=0)) + 3) + q[..., 1]
+        # each vertex as one integer (the same base for every call: keys are compared
+        # across the images), then the vertices sorted: a key per entity
+        code = q[..., 0] * _KEY_BASE + q[..., 1]
         code.sort(axis=1)
         return code
 
@@ -98,8 +105,8 @@ class FundamentalDomain:
         quantum: coordinate resolution for matching images (in).
 
     Attributes:
-        counts: (membrane cells, interior facets, tow cells) assembled on this rank,
-            against the owned ones (for reports).
+        counts: per kind ("membrane" cells, "tows" cells, "facets", exterior ones
+            included), (representatives, owned) on this rank (for reports).
     """
 
     TAG = 1

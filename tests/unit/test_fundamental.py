@@ -156,3 +156,16 @@ def test_a_rank_without_representatives_adds_nothing():
     assert not F.any()
     assert run.contact.step_scale(u, -u, 0.0, 1e-4, nodes=none[0]) == 1.0
     assert run.contact.step_scale(u, np.full_like(u, -1.0), 0.0, 1e-4) < 1.0
+
+
+def test_a_rank_s_share_of_the_entities_gets_the_whole_set_s_weights():
+    """A rank computes the weights of its own entities only, whose images may lie
+    outside them: the weights of any subset are the whole set's weights there (here the
+    25 cells of [0, 2.5]², whose images reach 4 in, and among them two on the
+    antidiagonal that its mirror maps onto themselves)."""
+    points = _grid_entities(8)["cells"]
+    w = orbit_weights(points, _maps(), quantum=L / 8000)
+    corner = np.flatnonzero(points.max(axis=(1, 2)) <= 2.5)
+    assert len(corner) == 25
+    sub = orbit_weights(points[corner], _maps(), quantum=L / 8000)
+    np.testing.assert_array_equal(sub, w[corner])
