@@ -369,16 +369,30 @@ class Drape:
                 # at the centre (the Dirichlet dofs, by global index on every rank)
                 r0 = int(self.nodes.global_nodes[0]) if self.nodes.n_owned else 0
                 zero = np.concatenate(self.comm.allgather(r0 * 3 + dofs.astype(np.int64)))
-                self.reduction = Reduction(
-                    self.comm, self.comm.allgather(self.nodes.n_owned), pairs, maps, zero
-                )
+                owners = np.empty(0, np.int64)
                 if self.case.solver.fundamental_domain:
+                    plan = self._symmetry_maps()
                     self.domain = FundamentalDomain(
                         self.preform.membrane,
                         self.preform.tows,
-                        self._symmetry_maps(),
+                        plan,
                         quantum=1e-3 * h,
+                        # the four quarters between the diagonals: the one the ranks
+                        # share the most evenly (serially the first, ranked by x)
+                        orders=(None, *plan),
                     )
+                    # each orbit's unknowns on the rank that assembles its node
+                    reps, _ = self.domain.node_weights(self.nodes.X)
+                    owners = np.concatenate(self.comm.allgather(r0 + reps.astype(np.int64)))
+                self.reduction = Reduction(
+                    self.comm,
+                    self.comm.allgather(self.nodes.n_owned),
+                    pairs,
+                    maps,
+                    zero,
+                    owners=owners,
+                )
+                if self.domain is not None:
                     self.system.restrict(self.domain)
 
     def _symmetry_maps(self):

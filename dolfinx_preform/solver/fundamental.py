@@ -20,8 +20,17 @@ Newton on the reduced system only, and reactions keep the full forms.
 Orbits are found from the entities' reference vertex coordinates, quantised to
 ``quantum`` (each coordinate must lie within a tenth of it of a multiple, else
 ValueError): an entity's key is its sorted quantised vertices, the orbit the distinct keys
-of its images, and the representative the entity whose key is the smallest. The choice
-depends on geometry only, not on the partition. Units: none.
+of its images, and the representative the entity whose key is the smallest, the keys taken
+of the entities' images under a ranking map (:func:`orbit_weights`' ``order``). Each
+ranking gives another fundamental domain: on the drape's group, the identity and the
+three maps pick the four quarters between the diagonals. :class:`FundamentalDomain`
+uses the first ranking whose representative cells the ranks share the most evenly
+(serially the first): geometric but for that one choice, which depends on the partition
+(the same on a restart at the same rank count). At two ranks on the thesis mesh the
+partition cuts the blank at x = 4 in: the first quarter (x ≤ 4 in, ranked by x) lies
+on one rank, and the rank without it waited at every assembly (the faster thesis command
+took 70 s at two ranks against 59 s serially); the quarter below the diagonals is cut
+in two, 300 and 300 cells (51 s). Units: none.
 """
 
 from __future__ import annotations
@@ -41,7 +50,7 @@ __all__ = ["FundamentalDomain", "orbit_weights", "restrict_form"]
 _KEY_BASE = 1 << 31
 
 
-def orbit_weights(points: np.ndarray, maps, quantum: float) -> np.ndarray:
+def orbit_weights(points: np.ndarray, maps, quantum: float, order=None) -> np.ndarray:
     """Orbit weights of entities under a group of point maps.
 
     Args:
@@ -49,6 +58,9 @@ def orbit_weights(points: np.ndarray, maps, quantum: float) -> np.ndarray:
         maps: the group's point maps ``p -> g p``, each taking and returning (..., 2)
             arrays of plan coordinates (the identity need not be included).
         quantum: the coordinates' resolution (in).
+        order: a point map that ranks an orbit's entities (one of the group's maps, or
+            one that maps orbits onto orbits): the representative is the entity whose
+            image under it has the smallest key. None: the entity's own key.
 
     Returns:
         (n,) int: the orbit's size for the representative of each orbit, 0 for the other
@@ -75,8 +87,10 @@ def orbit_weights(points: np.ndarray, maps, quantum: float) -> np.ndarray:
         code.sort(axis=1)
         return code
 
-    own = key(points)
-    images = [key(np.asarray(g(points), float)) for g in maps]
+    if order is None:
+        order = np.asarray
+    own = key(np.asarray(order(points), float))
+    images = [key(np.asarray(order(np.asarray(g(points), float)), float)) for g in maps]
     weights = np.zeros(len(points), np.int64)
     for i in range(len(points)):
         k = tuple(own[i])
@@ -103,21 +117,43 @@ class FundamentalDomain:
         membrane, tows: the two meshes (sharing nodes).
         maps: the group's point maps, as for :func:`orbit_weights`.
         quantum: coordinate resolution for matching images (in).
+        orders: candidate rankings of an orbit's entities (point maps, as ``order`` in
+            :func:`orbit_weights`; None stands for the entities' own keys). Each picks
+            another fundamental domain (on the drape's group, another quarter of the
+            blank); the one whose representative cells the ranks share the most evenly
+            is used (the first of the best), so that no rank assembles the whole quarter
+            while the others wait. With one rank, the first. Default ``(None,)``.
 
     Attributes:
         counts: per kind ("membrane" cells, "tows" cells, "facets", exterior ones
             included), (representatives, owned) on this rank (for reports).
+        order: the index in ``orders`` of the ranking used.
     """
 
     TAG = 1
 
-    def __init__(self, membrane, tows, maps, quantum: float):
+    def __init__(self, membrane, tows, maps, quantum: float, orders=(None,)):
         self.maps = maps
         self.quantum = quantum
         self.counts = {}
+        self.order = self._balanced(membrane, list(orders))
+        self._order = orders[self.order]
         self.membrane = self._cells(membrane, "membrane", quantum)
         self.tows = self._cells(tows, "tows", quantum)
         self.facets = self._facets(membrane, quantum)
+
+    def _balanced(self, mesh, orders) -> int:
+        """The index of the ranking whose representative cells of ``mesh`` are shared
+        the most evenly among the ranks: the least largest count on a rank (one
+        allgather)."""
+        if mesh.comm.size == 1 or len(orders) == 1:
+            return 0
+        tdim = mesh.topology.dim
+        cells = np.arange(mesh.topology.index_map(tdim).size_local, dtype=np.int32)
+        points = _points_2d(mesh, tdim, cells)
+        own = [int((orbit_weights(points, self.maps, self.quantum, g) > 0).sum()) for g in orders]
+        largest = np.max(mesh.comm.allgather(own), axis=0)
+        return int(np.argmin(largest))
 
     def _cells(self, mesh, name, quantum):
         tdim = mesh.topology.dim
@@ -125,7 +161,7 @@ class FundamentalDomain:
         n = imap.size_local
         # every local cell, ghosts too (the weight is geometric: no exchange needed)
         cells = np.arange(n + imap.num_ghosts, dtype=np.int32)
-        w = orbit_weights(_points_2d(mesh, tdim, cells), self.maps, quantum)
+        w = orbit_weights(_points_2d(mesh, tdim, cells), self.maps, quantum, self._order)
         keep = np.flatnonzero(w[:n] > 0).astype(np.int32)
         self.counts[name] = (len(keep), n)
         tags = dmesh.meshtags(mesh, tdim, keep, np.full(len(keep), self.TAG, np.int32))
@@ -139,7 +175,7 @@ class FundamentalDomain:
         mesh.topology.create_connectivity(fdim, mesh.topology.dim)
         n = mesh.topology.index_map(fdim).size_local
         facets = np.arange(n, dtype=np.int32)
-        w = orbit_weights(_points_2d(mesh, fdim, facets), self.maps, quantum)
+        w = orbit_weights(_points_2d(mesh, fdim, facets), self.maps, quantum, self._order)
         keep = np.flatnonzero(w > 0).astype(np.int32)
         self.counts["facets"] = (len(keep), n)
         # the same integrals on every rank: the weights any rank has
@@ -149,7 +185,7 @@ class FundamentalDomain:
     def node_weights(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nodes, w): the indices of the representatives among the points X (n, 2 or
         3; e.g. a rank's owned nodes) and their orbit sizes."""
-        w = orbit_weights(np.asarray(X, float)[:, None, :2], self.maps, self.quantum)
+        w = orbit_weights(np.asarray(X, float)[:, None, :2], self.maps, self.quantum, self._order)
         nodes = np.flatnonzero(w > 0)
         return nodes, w[nodes].astype(float)
 

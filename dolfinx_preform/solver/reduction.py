@@ -14,7 +14,10 @@ subspace and Newton's tolerances keep their meaning (lbf).
 
 :class:`Reduction` holds S as a parallel PETSc AIJ matrix: rows are the full system's
 dofs (3 per node, ranks owning consecutive nodes, as the membrane's vector space), and
-an orbit's d columns belong to the rank owning its representative.
+an orbit's d columns belong to the rank owning its representative, or its smallest
+preferred node (``owners``: the drape prefers the nodes each rank assembles the reduced
+system at, so that Sᵀ J S's rows stay where they are assembled; at two ranks on the
+thesis mesh that took a Newton iteration from 13 to 10 ms).
 :class:`~.newton.NewtonSolver` solves F̃(ũ) = Sᵀ F(S ũ) = 0 with the Jacobian Sᵀ J S
 (PETSc's PtAP): the system's own callbacks assemble F and J on the full vector, and the
 LU factorisation works on the reduced matrix. On the drape's symmetric branch (the two
@@ -31,7 +34,7 @@ from .. import compat  # noqa: F401
 
 from petsc4py import PETSc  # isort: skip
 
-__all__ = ["Reduction", "orbits"]
+__all__ = ["Reduction", "column_owners", "orbits"]
 
 
 def orbits(n_nodes: int, pairs: np.ndarray, maps: np.ndarray):
@@ -90,6 +93,28 @@ def _null_space(C: np.ndarray) -> np.ndarray:
     return B
 
 
+def column_owners(rep: np.ndarray, reps: np.ndarray, starts: np.ndarray, owners=()) -> np.ndarray:
+    """The rank that owns each orbit's columns.
+
+    Args:
+        rep: each node's orbit representative (:func:`orbits`).
+        reps: the representatives, sorted (``np.unique(rep)``).
+        starts: (ranks + 1,) the first global node of each rank, then the node count.
+        owners: preferred nodes (global): an orbit that has some goes to the rank owning
+            the smallest of them; any other orbit to the rank owning its representative.
+
+    Returns:
+        (len(reps),) int: the owning rank per orbit.
+    """
+    at = np.asarray(reps, np.int64).copy()
+    preferred = np.unique(np.asarray(owners, np.int64))
+    if len(preferred):
+        # the smallest preferred node of each orbit: the first in sorted order
+        orbit_of, first = np.unique(np.asarray(rep)[preferred], return_index=True)
+        at[np.searchsorted(reps, orbit_of)] = preferred[first]
+    return np.searchsorted(starts, at, side="right") - 1
+
+
 class Reduction:
     """The constraint subspace u = S ũ of the nodal displacements (see the module).
 
@@ -98,11 +123,16 @@ class Reduction:
         counts: nodes owned by each rank (ranks own consecutive global nodes).
         pairs, maps: the constraints u_a = M u_b (global nodes; the same on every rank).
         zero_dofs: global dofs (3 n + i) held at zero (the same on every rank).
+        owners: global nodes (the same on every rank) whose owner should own their
+            orbit's columns, e.g. the nodes a rank assembles the reduced system at
+            (:class:`~.fundamental.FundamentalDomain`), so that its rows of Sᵀ J S
+            stay on it. An orbit with none of them, or by default every orbit, belongs
+            to the rank owning its representative. Serially the same columns.
 
     Collective.
     """
 
-    def __init__(self, comm, counts, pairs, maps, zero_dofs=()):
+    def __init__(self, comm, counts, pairs, maps, zero_dofs=(), owners=()):
         counts = np.asarray(counts, np.int64)
         n_nodes = int(counts.sum())
         rank = comm.rank
@@ -118,7 +148,7 @@ class Reduction:
             int(r): _null_space(np.concatenate(closures.get(int(r), [np.zeros((0, 3))])))
             for r in reps
         }
-        owner = np.searchsorted(starts, reps, side="right") - 1
+        owner = column_owners(rep, reps, starts, owners)
         dims = np.array([basis[int(r)].shape[1] for r in reps], np.int64)
         # columns: by the representative's owner, then by representative
         order = np.lexsort((reps, owner))

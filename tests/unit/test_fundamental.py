@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from dolfinx_preform.cases.drape import EXACT_SYMMETRIES, SYMMETRIES, Drape
 from dolfinx_preform.config import load_case
@@ -70,6 +71,24 @@ def test_each_orbit_has_one_representative_weighted_by_its_size(n, kind):
         assert w[reps[0]] == len(orbit)
 
 
+@pytest.mark.parametrize("n", [2, 5, 8])
+@pytest.mark.parametrize("kind", ["cells", "edges", "tows"])
+def test_each_ranking_picks_one_representative_of_each_orbit(n, kind):
+    """Ranked by the keys of their images under one of the group's maps, an orbit again
+    has exactly one representative, weighted by its size; and on an orbit of four, the
+    identity and the three maps pick its four entities (four different quarters)."""
+    points = _grid_entities(n)[kind]
+    q = L / n / 1000
+    ws = [orbit_weights(points, _maps(), q, order) for order in (None, *_maps())]
+    for w in ws:
+        assert w.sum() == len(points)
+    for orbit in _brute_orbits(points):
+        reps = [[e for e in orbit if w[e] > 0] for w in ws]
+        assert all(len(r) == 1 and w[r[0]] == len(orbit) for r, w in zip(reps, ws, strict=True))
+        if len(orbit) == 4:
+            assert {r[0] for r in reps} == orbit
+
+
 def test_the_weights_do_not_depend_on_the_entity_order():
     """The representative is chosen by geometry: entities and their vertices shuffled,
     the same entities carry the same weights."""
@@ -98,22 +117,28 @@ def _drape(fundamental: bool) -> Drape:
 
 
 def _reduced_system(run: Drape):
-    """Sᵀ F and Sᵀ J S at a fixed symmetric state (smooth in the reduced coordinates,
-    0.02 in at most, the punch touching the pole), with the contact's and the inertia's
-    nodal terms."""
+    """S Sᵀ F and S (Sᵀ J S) Sᵀ at a fixed symmetric state (0.02 in at most, the punch
+    touching the pole), with the contact's and the inertia's nodal terms: Sᵀ F and
+    Sᵀ J S mapped back to the full dofs, which do not depend on how the reduced unknowns
+    are numbered (the quarter's reduction gives its columns to the ranks that assemble
+    them, the whole blank's to the ranks owning each orbit's first node). The state is
+    the projection S Sᵀ of 0.02 sin(0.7 i) at global dof i."""
     red, sys_ = run.reduction, run.system
     sys_.nodal_terms = [run.contact, run.inertia]
-    xr = red.create_vector()
-    r0, r1 = xr.getOwnershipRange()
-    xr.array[:] = 0.02 * np.sin(0.7 * np.arange(r0, r1))
     x = sys_.create_vector()
+    r0, r1 = x.getOwnershipRange()
+    x.array[:] = 0.02 * np.sin(0.7 * np.arange(r0, r1))
+    xr = red.create_vector()
+    red.restrict(x, xr)
     red.expand(xr, x)
     F = x.duplicate()
     sys_.residual(None, x, F)
     Fr = red.create_vector()
     red.S.multTranspose(F, Fr)
+    red.expand(Fr, F)
     sys_.jacobian(None, x, sys_.J, sys_.J)
-    return Fr, sys_.J.ptap(red.S)
+    St = red.S.transpose(PETSc.Mat())  # a new Sᵀ (without ``out``, in place)
+    return F, sys_.J.ptap(red.S).ptap(St)
 
 
 def test_the_quarter_blank_assembles_the_whole_reduced_system():
@@ -169,3 +194,27 @@ def test_a_rank_s_share_of_the_entities_gets_the_whole_set_s_weights():
     assert len(corner) == 25
     sub = orbit_weights(points[corner], _maps(), quantum=L / 8000)
     np.testing.assert_array_equal(sub, w[corner])
+
+
+def test_the_ranks_share_the_quarter_and_own_its_unknowns():
+    """The quarter of the blank that the ranks share the most evenly is assembled
+    (serially the first, ranked by x), and each representative node's reduced unknowns
+    belong to the rank that assembles it. At two ranks on cell 1/2 in, the first quarter
+    (x ≤ 2 in and between the diagonals) lies on one rank when the partition cuts the
+    blank at x = 4 in; before the choice, the other rank assembled nothing."""
+    run = _drape(True)
+    comm = MPI.COMM_WORLD
+    counts = comm.allgather(run.domain.counts["membrane"][0])
+    assert sum(counts) == 72
+    if comm.size == 1:
+        assert run.domain.order == 0
+    else:
+        assert max(counts) <= 0.6 * 72, counts
+    S = run.reduction.S
+    c0, c1 = S.getOwnershipRangeColumn()
+    r0 = S.getOwnershipRange()[0]
+    nodes, _ = run.system.node_weights
+    for n in nodes:
+        for i in range(3):
+            cols, _ = S.getRow(r0 + 3 * int(n) + i)
+            assert all(c0 <= c < c1 for c in cols), (n, cols, c0, c1)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from dolfinx_preform.solver.reduction import Reduction, orbits
+from dolfinx_preform.solver.reduction import Reduction, column_owners, orbits
 
 M_DIAG = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, 1]])  # mirror about x = y
 M_ANTI = np.array([[0.0, -1, 0], [-1, 0, 0], [0, 0, 1]])  # mirror about x + y = L
@@ -134,3 +134,38 @@ def test_orbits_follow_the_maps():
         if np.abs(gap).max() > 0:
             assert any(np.array_equal(gap, C) or np.array_equal(-gap, C) for C in closures[rep[a]])
     assert sum(len(v) for v in closures.values()) == len(pairs) - (25 - len(np.unique(rep)))
+
+
+def test_an_orbit_s_columns_go_to_the_rank_of_its_smallest_preferred_node():
+    """Six nodes on two ranks (three each), in the orbits {0, 3}, {1, 4}, {2} and {5}:
+    by default an orbit belongs to the rank owning its representative (its smallest
+    node); with preferred nodes, to the rank owning its smallest preferred node."""
+    rep = np.array([0, 1, 2, 0, 1, 5])
+    reps, starts = np.unique(rep), np.array([0, 3, 6])
+    np.testing.assert_array_equal(column_owners(rep, reps, starts), [0, 0, 0, 1])
+    np.testing.assert_array_equal(column_owners(rep, reps, starts, [3]), [1, 0, 0, 1])
+    np.testing.assert_array_equal(column_owners(rep, reps, starts, [5, 4, 3]), [1, 1, 0, 1])
+    np.testing.assert_array_equal(column_owners(rep, reps, starts, [4, 1]), [0, 0, 0, 1])
+
+
+def test_preferred_owners_move_columns_not_the_subspace():
+    """Columns given to other ranks (every orbit to the rank of its largest node) span
+    the same subspace: the projector S Sᵀ is the default layout's."""
+    comm = MPI.COMM_WORLD
+    n = 7
+    pairs, maps, zero = grid_constraints(n)
+    rep, _, _ = orbits(n * n, pairs, maps)
+    largest = [int(np.flatnonzero(rep == r).max()) for r in np.unique(rep)]
+    moved = Reduction(comm, split(n * n, comm.size), pairs, maps, zero, owners=largest)
+    ser = Reduction(MPI.COMM_SELF, [n * n], pairs, maps, zero)
+    P = dense_S(ser) @ dense_S(ser).T
+    v = np.random.default_rng(3).standard_normal(3 * n * n)
+    x = moved.S.createVecLeft()
+    r0, r1 = x.getOwnershipRange()
+    x.array[:] = v[r0:r1]
+    xr = moved.create_vector()
+    moved.restrict(x, xr)
+    moved.expand(xr, x)
+    np.testing.assert_allclose(np.concatenate(comm.allgather(x.array_r.copy())), P @ v, atol=1e-13)
+    for m in (moved, ser):
+        m.destroy()
