@@ -10,6 +10,7 @@ import pytest
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from dolfinx_preform import compat
 from dolfinx_preform.cases.drape import EXACT_SYMMETRIES, SYMMETRIES, Drape
 from dolfinx_preform.config import load_case
 from dolfinx_preform.solver.fundamental import orbit_weights
@@ -198,17 +199,30 @@ def test_a_rank_s_share_of_the_entities_gets_the_whole_set_s_weights():
 
 def test_the_ranks_share_the_quarter_and_own_its_unknowns():
     """The quarter of the blank that the ranks share the most evenly is assembled
-    (serially the first, ranked by x), and each representative node's reduced unknowns
-    belong to the rank that assembles it. At two ranks on cell 1/2 in, the first quarter
-    (x ≤ 2 in and between the diagonals) lies on one rank when the partition cuts the
-    blank at x = 4 in; before the choice, the other rank assembled nothing."""
+    (serially the first, ranked by x): its largest count of representative shells on a
+    rank is the least of the four quarters' (counted here from the owned shells' plan
+    coordinates). At two ranks on cell 1/2 in, the first quarter (x ≤ 4 in, between the
+    diagonals) lies on one rank when the partition cuts the blank at x = 4 in; before the
+    choice, the other rank assembled nothing; now no rank holds more than 60 % of the
+    72. (At three ranks one of the four quarters is the best there is, but a rank may
+    still hold none: 0, 26 and 46 shells, measured.) Each representative node's reduced
+    unknowns belong to the rank that assembles it."""
     run = _drape(True)
     comm = MPI.COMM_WORLD
     counts = comm.allgather(run.domain.counts["membrane"][0])
     assert sum(counts) == 72
+    mesh = run.preform.membrane
+    n = mesh.topology.index_map(2).size_local
+    plan = mesh.geometry.x[compat.geometry_dofmap(mesh)[:n]][..., :2]
+    maps = run._symmetry_maps()
+    quarters = [
+        max(comm.allgather(int((orbit_weights(plan, maps, 0.5e-3, g) > 0).sum())))
+        for g in (None, *maps)
+    ]
+    assert max(counts) == min(quarters) == quarters[run.domain.order], (counts, quarters)
     if comm.size == 1:
         assert run.domain.order == 0
-    else:
+    if comm.size == 2:
         assert max(counts) <= 0.6 * 72, counts
     S = run.reduction.S
     c0, c1 = S.getOwnershipRangeColumn()
