@@ -134,6 +134,22 @@ class NewtonResult:
     residuals: list[float] = field(default_factory=list)
 
 
+def _ptap(A: PETSc.Mat, P: PETSc.Mat) -> PETSc.Mat:
+    """Pᵀ A P as a product that later calls repeat with ``A.ptap(P, result=C)``. On one
+    rank (sequential AIJ) PETSc's ``rap`` algorithm: Pᵀ (A P) as two products. Measured on
+    the faster thesis drape's reduced tangent at 1.0 in (7203 × 1825 S): 0.34 against
+    0.75 ms for PETSc's default, the same matrix to the bit. Other matrix types, or a
+    ``matptap_via`` the user set, keep PETSc's choice."""
+    opts = PETSc.Options()
+    if A.getType() != PETSc.Mat.Type.SEQAIJ or opts.hasName("matptap_via"):
+        return A.ptap(P)
+    opts["matptap_via"] = "rap"
+    try:
+        return A.ptap(P)
+    finally:
+        opts.delValue("matptap_via")
+
+
 def _reason_name(code: int) -> str:
     for name in dir(PETSc.SNES.ConvergedReason):
         if not name.startswith("_") and getattr(PETSc.SNES.ConvergedReason, name) == code:
@@ -246,7 +262,7 @@ class NewtonSolver:
         if self._Jr is None:
             J = self.system.J
             self.system.jacobian(None, x, J, J)
-            self._Jr = J.ptap(self.reduction.S)
+            self._Jr = _ptap(J, self.reduction.S)
             self.snes.setJacobian(self._guarded(self._reduced_jacobian), self._Jr)
 
     def solve(self, x: PETSc.Vec) -> NewtonResult:

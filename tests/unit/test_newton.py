@@ -241,3 +241,41 @@ def test_a_step_limiter_sees_the_full_iterate_and_update_of_a_reduced_newton(com
     np.testing.assert_allclose(seen[1][0], 0.5, rtol=1e-14)  # the halved first update
     r = res.residuals
     assert [b / a for a, b in itertools.pairwise(r)] == pytest.approx([0.5] * 3, abs=1e-12)
+
+
+def test_the_reduced_tangent_s_product_is_petsc_s_default_to_the_bit():
+    """The reduced tangent Sᵀ J S is made by PETSc's ``rap`` algorithm on one rank
+    (``newton._ptap``, twice as fast on the thesis drape): on a random sparse J and a
+    sparse S it is PETSc's default product to the bit, on first creation and when
+    repeated into the same matrix, and the global option it sets is gone afterwards.
+    At two ranks (parallel AIJ) PETSc's own choice is kept."""
+    from dolfinx_preform.solver.newton import _ptap
+
+    comm = MPI.COMM_WORLD
+    n, m = 60, 25
+    rng = np.random.default_rng(5)
+    dense = rng.standard_normal((n, n)) * (rng.random((n, n)) < 0.1) + 10 * np.eye(n)
+    S_dense = np.zeros((n, m))
+    S_dense[np.arange(n), rng.integers(0, m, n)] = rng.choice([-0.5, 0.5, 1.0], n)
+
+    def aij(a):
+        M = PETSc.Mat().createAIJ(a.shape, comm=comm)
+        M.setUp()
+        r0, r1 = M.getOwnershipRange()
+        for i in range(r0, r1):
+            cols = np.flatnonzero(a[i]).astype(PETSc.IntType)
+            M.setValues(i, cols, a[i, cols])
+        M.assemble()
+        return M
+
+    J, S = aij(dense), aij(S_dense)
+    reference = J.ptap(S)
+    C = _ptap(J, S)
+    assert not PETSc.Options().hasName("matptap_via")
+    for _ in range(2):
+        D = C.copy()
+        D.axpy(-1.0, reference)
+        assert D.norm() == 0.0
+        J.scale(1.5)
+        J.ptap(S, result=C)
+        reference = J.ptap(S)
