@@ -70,11 +70,20 @@ def _cpu() -> str:
     return platform.machine()
 
 
-def time_lu(A: PETSc.Mat, name: str, opts: dict, repeat: int) -> dict:
-    prefix = f"lu{abs(hash(name)) % 10**8}_"
+def time_lu(A: PETSc.Mat, index: int, opts: dict, repeat: int) -> dict:
+    prefix = f"reduced_lu_{index}_"
     o = PETSc.Options()
     for k, v in {"ksp_type": "preonly", "pc_type": "lu", **opts}.items():
         o[prefix + k] = v
+    try:
+        return _time(A, prefix, repeat)
+    finally:
+        for k in list(o.getAll()):
+            if k.startswith(prefix):
+                o.delValue(k)
+
+
+def _time(A: PETSc.Mat, prefix: str, repeat: int) -> dict:
     ksp = PETSc.KSP().create(PETSc.COMM_SELF)
     ksp.setOptionsPrefix(prefix)
     ksp.setOperators(A)
@@ -86,6 +95,7 @@ def time_lu(A: PETSc.Mat, name: str, opts: dict, repeat: int) -> dict:
         ksp.setUp()
         ksp.solve(b, x)
     except PETSc.Error as e:
+        ksp.destroy()
         return {"available": False, "error": f"PETSc error {e.ierr}"}
     times = []
     for _ in range(repeat):
@@ -98,11 +108,14 @@ def time_lu(A: PETSc.Mat, name: str, opts: dict, repeat: int) -> dict:
     r = b.duplicate()
     A.mult(x, r)
     r.axpy(-1.0, b)
-    return {
+    res = {
         "available": True,
         "ms": 1e3 * statistics.median(times),
         "relative_residual": r.norm() / b.norm(),
     }
+    for obj in (ksp, b, x, r):
+        obj.destroy()
+    return res
 
 
 def main():
@@ -132,9 +145,9 @@ def main():
         "units": "ms (median of --repeat: numeric factorisation and one solve)",
         "solvers": {},
     }
-    time_lu(A, "warm-up", VARIANTS[0][1], args.repeat)  # the first timing ran slow
-    for name, opts in VARIANTS:
-        res = time_lu(A, name, opts, args.repeat)
+    time_lu(A, len(VARIANTS), VARIANTS[0][1], args.repeat)  # the first timing ran slow
+    for i, (name, opts) in enumerate(VARIANTS):
+        res = time_lu(A, i, opts, args.repeat)
         rec["solvers"][name] = res
         if res["available"]:
             print(f"{name:48s} {res['ms']:7.2f} ms   residual {res['relative_residual']:.1e}")

@@ -204,6 +204,10 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         # Newton updates that solver.contact_step_limit scaled back (in this process; 0
         # for the explicit solver)
         "scaled_newton_updates": run.newton.scaled_updates,
+        # the quarter of the blank Newton assembles (solver.fundamental_domain; None: the
+        # whole blank): 0 left of the centre, 1 below, 2 above, 3 right of it, the one
+        # the ranks share the most evenly (serially 0); it depends on the partition
+        "fundamental_quarter": _quarter(run),
         "wall_time": outcome.wall_time,
         "setup_time": setup_time,
         "time_assembling_residual": run.system.timers["residual"],
@@ -259,3 +263,9 @@ def _plots(run, outcome, frames, run_dir: Path):
         plot_shear_map(frames[-1], run_dir / "shear_map.png", title=title)
         if "wrinkling" in frames[-1]:  # frames restored from older checkpoints have none
             plot_wrinkling_map(frames[-1], run_dir / "wrinkling_map.png", title=title)
+
+
+def _quarter(run) -> int | None:
+    """The index of the quarter of the blank Newton assembles, or None (whole blank)."""
+    domain = getattr(run, "domain", None)
+    return None if domain is None else int(domain.order)

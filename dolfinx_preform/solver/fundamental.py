@@ -26,11 +26,11 @@ ranking gives another fundamental domain: on the drape's group, the identity and
 three maps pick the four quarters between the diagonals. :class:`FundamentalDomain`
 uses the first ranking whose representative cells the ranks share the most evenly
 (serially the first): geometric but for that one choice, which depends on the partition
-(the same on a restart at the same rank count). At two ranks on the thesis mesh the
-partition cuts the blank at x = 4 in: the first quarter (x ≤ 4 in, ranked by x) lies
-on one rank, and the rank without it waited at every assembly (the faster thesis command
-took 70 s at two ranks against 59 s serially); the quarter below the diagonals is cut
-in two, 300 and 300 cells (51 s). Units: none.
+(the same on a restart at the same rank count; at another rank count another quarter
+may be chosen, which changes the sums' rounding). At two ranks the thesis mesh is cut
+at x = 4.08 in: the first quarter (left of the centre, ranked by x) lies on one rank,
+which then assembled alone while the other waited; the quarter above the centre is
+cut in two, 300 and 300 cells (README, "Two ranks share the quarter"). Units: none.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from .. import compat
 import dolfinx.fem as fem  # isort: skip
 import dolfinx.mesh as dmesh  # isort: skip
 
-__all__ = ["FundamentalDomain", "orbit_weights", "restrict_form"]
+__all__ = ["FundamentalDomain", "least_largest", "orbit_weights", "restrict_form"]
 
 
 #: Packing base of a quantised vertex (x, y) into one integer key, x · base + y.
@@ -58,9 +58,11 @@ def orbit_weights(points: np.ndarray, maps, quantum: float, order=None) -> np.nd
         maps: the group's point maps ``p -> g p``, each taking and returning (..., 2)
             arrays of plan coordinates (the identity need not be included).
         quantum: the coordinates' resolution (in).
-        order: a point map that ranks an orbit's entities (one of the group's maps, or
-            one that maps orbits onto orbits): the representative is the entity whose
-            image under it has the smallest key. None: the entity's own key.
+        order: a point map that ranks an orbit's entities: the representative is the
+            entity whose image under it has the smallest key. It must map the grid's
+            entities one to one and orbits onto orbits (e.g. one of the group's maps), or
+            two entities of an orbit could share the smallest key. None: the entity's own
+            key.
 
     Returns:
         (n,) int: the orbit's size for the representative of each orbit, 0 for the other
@@ -100,6 +102,12 @@ def orbit_weights(points: np.ndarray, maps, quantum: float, order=None) -> np.nd
     return weights
 
 
+def least_largest(counts) -> int:
+    """The candidate whose largest count over the ranks is the least (the first of
+    those on a tie): ``counts[r][k]`` is rank r's count for candidate k."""
+    return int(np.argmin(np.max(np.asarray(counts), axis=0)))
+
+
 def _points_2d(mesh, dim: int, entities: np.ndarray) -> np.ndarray:
     """(n, k, 2) plan coordinates of the entities' vertices."""
     if dim == mesh.topology.dim:
@@ -136,7 +144,8 @@ class FundamentalDomain:
         self.maps = maps
         self.quantum = quantum
         self.counts = {}
-        self.order = self._balanced(membrane, list(orders))
+        orders = list(orders)
+        self.order = self._balanced(membrane, orders)
         self._order = orders[self.order]
         self.membrane = self._cells(membrane, "membrane", quantum)
         self.tows = self._cells(tows, "tows", quantum)
@@ -151,9 +160,19 @@ class FundamentalDomain:
         tdim = mesh.topology.dim
         cells = np.arange(mesh.topology.index_map(tdim).size_local, dtype=np.int32)
         points = _points_2d(mesh, tdim, cells)
-        own = [int((orbit_weights(points, self.maps, self.quantum, g) > 0).sum()) for g in orders]
-        largest = np.max(mesh.comm.allgather(own), axis=0)
-        return int(np.argmin(largest))
+        error = None
+        try:
+            own = [
+                int((orbit_weights(points, self.maps, self.quantum, g) > 0).sum()) for g in orders
+            ]
+        except ValueError as exc:  # every rank must reach the allgather, or they hang
+            error, own = exc, [-1] * len(orders)
+        counts = mesh.comm.allgather(own)
+        if error is not None:
+            raise error
+        if any(c[0] < 0 for c in counts):
+            raise ValueError("the orbits could not be matched on another rank")
+        return least_largest(counts)
 
     def _cells(self, mesh, name, quantum):
         tdim = mesh.topology.dim

@@ -108,6 +108,8 @@ def column_owners(rep: np.ndarray, reps: np.ndarray, starts: np.ndarray, owners=
     """
     at = np.asarray(reps, np.int64).copy()
     preferred = np.unique(np.asarray(owners, np.int64))
+    if len(preferred) and not (0 <= preferred[0] and preferred[-1] < len(rep)):
+        raise ValueError(f"owners: node indices must be in [0, {len(rep)})")
     if len(preferred):
         # the smallest preferred node of each orbit: the first in sorted order
         orbit_of, first = np.unique(np.asarray(rep)[preferred], return_index=True)

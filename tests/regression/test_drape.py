@@ -110,6 +110,8 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
     assert sum(rejected.values()) == summary["attempts"] - summary["steps"]
     assert all(isinstance(k, str) and v > 0 for k, v in rejected.items())
     assert summary["scaled_newton_updates"] == 0  # solver.contact_step_limit is off
+    # serially the first quarter; at two ranks the one they share (partition-dependent)
+    assert summary["fundamental_quarter"] in ((0,) if MPI.COMM_WORLD.size == 1 else range(4))
     drawin = summary["drawin"]
     assert drawin["edge_midpoints"] == pytest.approx(hist["drawin_edge"][-1])
     assert drawin["corners_on_tows"] == pytest.approx(hist["drawin_corner_tow"][-1])

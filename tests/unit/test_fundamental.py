@@ -13,7 +13,7 @@ from petsc4py import PETSc
 from dolfinx_preform import compat
 from dolfinx_preform.cases.drape import EXACT_SYMMETRIES, SYMMETRIES, Drape
 from dolfinx_preform.config import load_case
-from dolfinx_preform.solver.fundamental import orbit_weights
+from dolfinx_preform.solver.fundamental import least_largest, orbit_weights
 
 L = 4.0
 
@@ -212,8 +212,8 @@ def test_the_ranks_share_the_quarter_and_own_its_unknowns():
     counts = comm.allgather(run.domain.counts["membrane"][0])
     assert sum(counts) == 72
     mesh = run.preform.membrane
-    n = mesh.topology.index_map(2).size_local
-    plan = mesh.geometry.x[compat.geometry_dofmap(mesh)[:n]][..., :2]
+    owned = mesh.topology.index_map(2).size_local
+    plan = mesh.geometry.x[compat.geometry_dofmap(mesh)[:owned]][..., :2]
     maps = run._symmetry_maps()
     quarters = [
         max(comm.allgather(int((orbit_weights(plan, maps, 0.5e-3, g) > 0).sum())))
@@ -232,3 +232,12 @@ def test_the_ranks_share_the_quarter_and_own_its_unknowns():
         for i in range(3):
             cols, _ = S.getRow(r0 + 3 * int(n) + i)
             assert all(c0 <= c < c1 for c in cols), (n, cols, c0, c1)
+
+
+def test_the_candidate_whose_largest_share_is_least_is_chosen():
+    """Counts per rank (rows) and candidate (columns), worked by hand: the candidate
+    whose largest count is the least, and the first of them on a tie."""
+    assert least_largest([[72, 36, 0, 36], [0, 36, 72, 36]]) == 1  # 72, 36, 72, 36
+    assert least_largest([[10, 20], [30, 20], [5, 25]]) == 1  # 30 against 25
+    assert least_largest([[3, 3, 3]]) == 0
+    assert least_largest([[0, 46, 40, 26], [26, 26, 16, 46], [46, 0, 16, 0]]) == 2  # 46, 46, 40, 46

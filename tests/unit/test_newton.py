@@ -245,10 +245,12 @@ def test_a_step_limiter_sees_the_full_iterate_and_update_of_a_reduced_newton(com
 
 def test_the_reduced_tangent_s_product_is_petsc_s_default_to_the_bit():
     """The reduced tangent Sᵀ J S is made by PETSc's ``rap`` algorithm on one rank
-    (``newton._ptap``, twice as fast on the thesis drape): on a random sparse J and a
-    sparse S it is PETSc's default product to the bit, on first creation and when
-    repeated into the same matrix, and the global option it sets is gone afterwards.
-    At two ranks (parallel AIJ) PETSc's own choice is kept."""
+    (``newton._ptap``; its speed is measured in the README, not here): on a random sparse
+    J and an S with one to three entries a row (as on the mirror lines, 1/√2 and such)
+    it has PETSc's default product's pattern and values to the bit, on first creation
+    and repeated into the same matrix, and the global option it sets is gone afterwards,
+    also when the product fails. At two ranks (parallel AIJ) PETSc's own choice is kept,
+    and the same checks hold."""
     from dolfinx_preform.solver.newton import _ptap
 
     comm = MPI.COMM_WORLD
@@ -256,7 +258,9 @@ def test_the_reduced_tangent_s_product_is_petsc_s_default_to_the_bit():
     rng = np.random.default_rng(5)
     dense = rng.standard_normal((n, n)) * (rng.random((n, n)) < 0.1) + 10 * np.eye(n)
     S_dense = np.zeros((n, m))
-    S_dense[np.arange(n), rng.integers(0, m, n)] = rng.choice([-0.5, 0.5, 1.0], n)
+    for i in range(n):
+        cols = rng.choice(m, rng.integers(1, 4), replace=False)
+        S_dense[i, cols] = rng.choice([-1.0, 1.0], len(cols)) / np.sqrt(rng.integers(1, 4))
 
     def aij(a):
         M = PETSc.Mat().createAIJ(a.shape, comm=comm)
@@ -269,13 +273,15 @@ def test_the_reduced_tangent_s_product_is_petsc_s_default_to_the_bit():
         return M
 
     J, S = aij(dense), aij(S_dense)
-    reference = J.ptap(S)
     C = _ptap(J, S)
     assert not PETSc.Options().hasName("matptap_via")
     for _ in range(2):
-        D = C.copy()
-        D.axpy(-1.0, reference)
-        assert D.norm() == 0.0
+        reference = J.ptap(S)
+        for got, want in zip(C.getValuesCSR(), reference.getValuesCSR(), strict=True):
+            np.testing.assert_array_equal(got, want)
         J.scale(1.5)
         J.ptap(S, result=C)
-        reference = J.ptap(S)
+    wrong = aij(np.ones((m, 3)))  # m rows where J has n columns
+    with pytest.raises(PETSc.Error):
+        _ptap(J, wrong)
+    assert not PETSc.Options().hasName("matptap_via")

@@ -156,6 +156,8 @@ def test_preferred_owners_move_columns_not_the_subspace():
     pairs, maps, zero = grid_constraints(n)
     rep, _, _ = orbits(n * n, pairs, maps)
     largest = [int(np.flatnonzero(rep == r).max()) for r in np.unique(rep)]
+    with pytest.raises(ValueError, match=r"owners: node indices must be in \[0, 49\)"):
+        Reduction(comm, split(n * n, comm.size), pairs, maps, zero, owners=[49])
     moved = Reduction(comm, split(n * n, comm.size), pairs, maps, zero, owners=largest)
     ser = Reduction(MPI.COMM_SELF, [n * n], pairs, maps, zero)
     P = dense_S(ser) @ dense_S(ser).T
@@ -167,5 +169,15 @@ def test_preferred_owners_move_columns_not_the_subspace():
     moved.restrict(x, xr)
     moved.expand(xr, x)
     np.testing.assert_allclose(np.concatenate(comm.allgather(x.array_r.copy())), P @ v, atol=1e-13)
+    # the columns did move: this rank owns those of the orbits whose largest node it owns
+    dims = {}
+    Sd = dense_S(ser)
+    for col in range(Sd.shape[1]):
+        node = int(np.flatnonzero(Sd[:, col])[0]) // 3
+        dims[int(rep[node])] = dims.get(int(rep[node]), 0) + 1
+    starts = np.concatenate([[0], np.cumsum(split(n * n, comm.size))])
+    lo, hi = starts[comm.rank], starts[comm.rank + 1]
+    mine = sum(d for r, d in dims.items() if lo <= largest[list(np.unique(rep)).index(r)] < hi)
+    assert moved.S.getLocalSize()[1] == mine
     for m in (moved, ser):
         m.destroy()
