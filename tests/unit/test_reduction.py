@@ -84,6 +84,18 @@ def test_the_subspace_is_the_null_space_of_the_constraints(n):
     red.destroy()
 
 
+def _project(red: Reduction, v: np.ndarray):
+    """S Sᵀ v through the PETSc vectors (v global, the same on every rank), gathered on
+    every rank; and the work vectors (x, xr), for reuse and destruction."""
+    x = red.S.createVecLeft()
+    r0, r1 = x.getOwnershipRange()
+    x.array[:] = v[r0:r1]
+    xr = red.create_vector()
+    red.restrict(x, xr)
+    red.expand(xr, x)
+    return np.concatenate(red.S.getComm().tompi4py().allgather(x.array_r.copy())), (x, xr)
+
+
 def test_projection_and_parallel_layout_do_not_depend_on_the_rank_count():
     """The projector S Sᵀ applied through the PETSc vectors (restrict, expand) is the
     same at every rank count: serial on each rank against the communicator's layout.
@@ -96,25 +108,15 @@ def test_projection_and_parallel_layout_do_not_depend_on_the_rank_count():
     P = dense_S(ser) @ dense_S(ser).T
     rng = np.random.default_rng(7)
     v = rng.standard_normal(3 * n * n)  # the same on every rank
-    x = par.S.createVecLeft()
-    r0, r1 = x.getOwnershipRange()
-    x.array[:] = v[r0:r1]
-    xr = par.create_vector()
-    par.restrict(x, xr)
-    par.expand(xr, x)
-    got = np.concatenate(comm.allgather(x.array_r.copy()))
+    got, work = _project(par, v)
     np.testing.assert_allclose(got, P @ v, atol=1e-13)
     C = dense_constraints(n * n, pairs, maps, zero)
     assert np.abs(C @ got).max() < 1e-13
     sym = P @ v
-    x.array[:] = sym[r0:r1]
-    par.restrict(x, xr)
-    par.expand(xr, x)
-    np.testing.assert_allclose(np.concatenate(comm.allgather(x.array_r.copy())), sym, atol=1e-13)
-    for m in (par, ser):
+    again, more = _project(par, sym)
+    np.testing.assert_allclose(again, sym, atol=1e-13)
+    for m in (par, ser, *work, *more):
         m.destroy()
-    for w in (x, xr):
-        w.destroy()
 
 
 def test_orbits_follow_the_maps():
@@ -162,13 +164,8 @@ def test_preferred_owners_move_columns_not_the_subspace():
     ser = Reduction(MPI.COMM_SELF, [n * n], pairs, maps, zero)
     P = dense_S(ser) @ dense_S(ser).T
     v = np.random.default_rng(3).standard_normal(3 * n * n)
-    x = moved.S.createVecLeft()
-    r0, r1 = x.getOwnershipRange()
-    x.array[:] = v[r0:r1]
-    xr = moved.create_vector()
-    moved.restrict(x, xr)
-    moved.expand(xr, x)
-    np.testing.assert_allclose(np.concatenate(comm.allgather(x.array_r.copy())), P @ v, atol=1e-13)
+    got, work = _project(moved, v)
+    np.testing.assert_allclose(got, P @ v, atol=1e-13)
     # the columns did move: this rank owns those of the orbits whose largest node it owns
     dims = {}
     Sd = dense_S(ser)
@@ -179,5 +176,5 @@ def test_preferred_owners_move_columns_not_the_subspace():
     lo, hi = starts[comm.rank], starts[comm.rank + 1]
     mine = sum(d for r, d in dims.items() if lo <= largest[list(np.unique(rep)).index(r)] < hi)
     assert moved.S.getLocalSize()[1] == mine
-    for m in (moved, ser):
+    for m in (moved, ser, *work):
         m.destroy()
