@@ -381,9 +381,10 @@ class Drape:
                         # share the most evenly (serially the first, ranked by x)
                         orders=(None, *plan),
                     )
+                    self.system.restrict(self.domain)
                     # each orbit's unknowns on the rank that assembles its node
-                    reps, _ = self.domain.node_weights(self.nodes.X)
-                    owners = np.concatenate(self.comm.allgather(r0 + reps.astype(np.int64)))
+                    reps = self.system.node_weights[0].astype(np.int64)
+                    owners = np.concatenate(self.comm.allgather(r0 + reps))
                 self.reduction = Reduction(
                     self.comm,
                     self.comm.allgather(self.nodes.n_owned),
@@ -392,8 +393,6 @@ class Drape:
                     zero,
                     owners=owners,
                 )
-                if self.domain is not None:
-                    self.system.restrict(self.domain)
 
     def _symmetry_maps(self):
         """The exact symmetries' point maps on (..., 2) arrays of plan coordinates."""

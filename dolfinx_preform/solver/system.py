@@ -383,8 +383,9 @@ class CoupledSystem:
         """J's nonzero pattern on a fundamental domain (:meth:`restrict`), fixed at its
         first assembly, which drops the preallocated entries nothing was put into: the
         representatives' shells (inserted after it), the tows' Pᵀ J_t P and a 3 × 3
-        block on every owned node (the nodal terms' contact and inertia reach every
-        node). About a third of the whole blank's, so the reduced system's PtAP and J's
+        block on every owned node (more than the nodal terms need, which add theirs at
+        the representative nodes only; the pattern of the runs measured since session
+        18). About a third of the whole blank's, so the reduced system's PtAP and J's
         other operations cost about a third."""
         insert = PETSc.InsertMode.INSERT_VALUES  # zeros, before the shells' values
         indptr, indices, _ = self._PtJP.getValuesCSR()
