@@ -425,10 +425,6 @@ class Drape:
         mesh = pm.membrane
         D0 = fem.functionspace(mesh, ("DG", 0))
         self.angle = fem.Function(D0, name="fiber_angle")
-        # the expression is compiled at each call (3 ms on the thesis blank): kept with
-        # the drape, it made the np=2 restart batch (tests/regression/test_[f-r]*.py)
-        # hang, in CI and again here, where rank 0 runs a drape on COMM_SELF while rank
-        # 1 waits (and exit 15 with _node_sum's work function dropped again)
         self._fiber_angle = lambda: fiber_angle_field(pm, self.system.u, out=self.angle)
         n_local = mesh.topology.index_map(2).size_local
         X = mesh.geometry.x[compat.geometry_dofmap(mesh)].mean(axis=1)[:n_local]

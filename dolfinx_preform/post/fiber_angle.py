@@ -14,6 +14,11 @@ preform (``sign(d·e_x)`` at u = 0), which makes the value the *full* fiber angl
 the tows measured across the load axis: 90° in an undeformed ±45° fabric, decreasing as
 a bias-extension specimen scissors. The half fiber angle (tow to load axis) is half of
 it. Degrees. Cells that carry no tow get NaN (no crossing there).
+
+:func:`fiber_angle_field` computes it in numpy from the corner positions
+(:func:`fiber_angle_values`, 0.2 ms on the thesis blank); :func:`fiber_angle_expression`
+is the same angle in UFL, for forms and for the test that the two agree (compiling it
+took 3 ms at every call, which the drape paid at every step).
 """
 
 from __future__ import annotations
@@ -21,14 +26,12 @@ from __future__ import annotations
 import numpy as np
 import ufl
 
-from .. import (
-    compat,
-    tags,
-)
+from .. import tags
+from .measures import cell_node_positions
 
 import dolfinx.fem as fem  # isort: skip
 
-__all__ = ["fiber_angle_expression", "fiber_angle_field"]
+__all__ = ["fiber_angle_expression", "fiber_angle_field", "fiber_angle_values"]
 
 
 def fiber_angle_expression(mesh, u=None):
@@ -52,22 +55,35 @@ def fiber_angle_expression(mesh, u=None):
     return ufl.acos(c) * 180.0 / np.pi
 
 
+def fiber_angle_values(mesh, u=None) -> np.ndarray:
+    """The full angle (degrees) between the two quad diagonals of every local cell
+    (owned and ghost), in numpy: the same angle as :func:`fiber_angle_expression`, whose
+    diagonals at the centre are d₊ = x₃ − x₀ and d₋ = x₁ − x₂ (DOLFINx's corners v0 =
+    (0,0), v1 = (1,0), v2 = (0,1), v3 = (1,1)), without compiling an expression."""
+    X, x = cell_node_positions(mesh, u)
+    d_plus = np.sign(X[:, 3, 0] - X[:, 0, 0])[:, None] * (x[:, 3] - x[:, 0])
+    d_minus = np.sign(X[:, 1, 0] - X[:, 2, 0])[:, None] * (x[:, 1] - x[:, 2])
+    pp = np.einsum("ci,ci->c", d_plus, d_plus)
+    mm = np.einsum("ci,ci->c", d_minus, d_minus)
+    c = np.einsum("ci,ci->c", d_plus, d_minus) / np.sqrt(pp * mm)
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
 def fiber_angle_field(preform, u=None, out: fem.Function | None = None) -> fem.Function:
     """DG0 field of the full fiber angle (deg) at each crossing; NaN on plain shells.
 
     Args:
         preform: a :class:`~dolfinx_preform.mesh.PreformMesh`.
-        u: membrane displacement (P1 vector, in); ``None`` for the undeformed preform.
+        u: membrane displacement (P1 vector, in; its ghosts up to date); ``None`` for
+            the undeformed preform.
         out: a DG0 function to fill (re-used across load steps), else a new one.
     """
     mesh = preform.membrane
     if out is None:
         out = fem.Function(fem.functionspace(mesh, ("DG", 0)), name="fiber_angle")
-    expr = fem.Expression(
-        fiber_angle_expression(mesh, u), compat.interpolation_points(out.function_space)
-    )
-    out.interpolate(expr)
+    dofs = out.function_space.dofmap.list[:, 0]
+    out.x.array[dofs] = fiber_angle_values(mesh, u)
     plain = preform.membrane_cells.find(tags.PLAIN_SHELL)
-    out.x.array[out.function_space.dofmap.list[plain].ravel()] = np.nan
+    out.x.array[dofs[plain]] = np.nan
     out.x.scatter_forward()
     return out

@@ -63,6 +63,11 @@ __all__ = [
 #: Regularisations of the tools' Coulomb friction (:class:`PenaltyContact`).
 FRICTION_LAWS = ("stick_slip", "slip_rate")
 
+#: Margin (in) on :meth:`Tool.distance` within which :class:`PenaltyContact` evaluates a
+#: tool's full :meth:`Tool.gap` (normal, curvature): ``distance`` and ``gap`` compute the
+#: same g, so any margin above their round-off selects the same active nodes.
+_NEAR = 1e-9
+
 
 class NodalSpace:
     """Owned P1 nodes of the membrane space: reference positions and tributary areas."""
@@ -295,19 +300,27 @@ class PenaltyContact(_Term):
         a = self.nodes.area[idx]
         f = np.zeros_like(x)
         K = np.zeros((len(x), 3, 3))
-        for ti, (_tool, g, n, H) in enumerate(self._tool_terms(x, load)):
-            act = self._active(g)
-            if not act.any():
+        reach = 0.5 * self.smoothing + _NEAR
+        for ti, tool in enumerate(self.tools):
+            # the normal and curvature only where the cheap gap says a node may touch
+            # (a few per cent of the nodes on the drape); elementwise, so the same values
+            near = np.flatnonzero(tool.distance(x, load) < reach)
+            if not len(near):
                 continue
-            phi, dphi = self.pressure_gap(g[act])
+            g, n, H = tool.gap(x[near], load)
+            keep = self._active(g)
+            if not keep.any():
+                continue
+            act = near[keep]
+            phi, dphi = self.pressure_gap(g[keep])
             ka = self.k * a[act]
-            na = n[act]
+            na, Ha = n[keep], H[keep]
             f[act] -= (ka * phi)[:, None] * na
             K[act] += ka[:, None, None] * (
-                dphi[:, None, None] * na[:, :, None] * na[:, None, :] - phi[:, None, None] * H[act]
+                dphi[:, None, None] * na[:, :, None] * na[:, None, :] - phi[:, None, None] * Ha
             )
             if self.mu > 0.0:
-                ft, Kt = self._friction(ti, idx[act], x_all, na, H[act], ka, phi, dphi)
+                ft, Kt = self._friction(ti, idx[act], x_all, na, Ha, ka, phi, dphi)
                 f[act] += ft
                 K[act] += Kt
         self._cache = (key, (f, K))

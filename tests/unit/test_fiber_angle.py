@@ -62,3 +62,32 @@ def test_pin_jointed_scissoring(msh_file, comm):
     u.interpolate(lambda x: (A - np.eye(3)) @ x)
     f = fiber_angle_field(pm, u)
     np.testing.assert_allclose(_crossing_values(pm, f), 2 * 31.9, atol=1e-9)
+
+
+def test_numpy_angle_is_the_expressions(msh_file, comm):
+    """The field (numpy, from the corners) against the UFL expression interpolated at the
+    cell centres, on a random non-affine displacement with lift: the same angle to
+    round-off on every local cell, owned and ghost."""
+    from dolfinx_preform import compat
+    from dolfinx_preform.post.fiber_angle import fiber_angle_expression, fiber_angle_values
+
+    pm = load_preform(msh_file(2.0, 1.0, 0.25), comm)
+    mesh = pm.membrane
+    V = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+    u = fem.Function(V)
+    rng = np.random.default_rng(7)
+    X = V.tabulate_dof_coordinates()
+    u.x.array[:] = (0.05 * rng.standard_normal(X.shape) + 0.1 * X[:, [1, 0, 0]]).ravel()
+    u.x.scatter_forward()  # each rank draws its own ghosts: take the owners' values
+    D0 = fem.functionspace(mesh, ("DG", 0))
+    ref = fem.Function(D0)
+    ref.interpolate(
+        fem.Expression(fiber_angle_expression(mesh, u), compat.interpolation_points(D0))
+    )
+    got = fiber_angle_values(mesh, u)
+    want = ref.x.array[D0.dofmap.list[:, 0]]
+    assert np.ptp(got) > 10.0  # the displacement does change the angles
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-10)
+    f = fiber_angle_field(pm, u)
+    crossing = pm.membrane_cells.find(tags.CROSSING_SHELL)
+    np.testing.assert_array_equal(f.x.array[D0.dofmap.list[crossing, 0]], got[crossing])

@@ -404,3 +404,74 @@ def test_step_scale_stops_a_free_node_at_the_limit_and_leaves_touching_ones():
     assert contact.step_scale(u, du, 0.0, limit) == 1.0
     with pytest.raises(ValueError, match=r"limit = 0.0: must be > 0 in"):
         contact.step_scale(u, du, 0.0, 0.0)
+
+
+def test_contact_evaluates_the_tools_near_the_nodes_only_and_gets_the_same_forces():
+    """PenaltyContact takes a tool's normal and curvature only at the nodes its cheap
+    distance puts within reach (δ/2 plus a round-off margin); the forces and tangents must
+    be those of evaluating ``gap`` at every node (the reference here), to the bit: nodes
+    round the holder's rounded rim and its opening's corner, on the flat between the plates,
+    on the punch, in the smoothing band 0 ≤ g < δ/2 and out of reach, with stick-slip
+    friction and a committed slip."""
+    rng = np.random.default_rng(11)
+    n = 400
+    X = np.column_stack(
+        [rng.uniform(-0.3, 3.3, n), rng.uniform(-0.3, 3.3, n), rng.uniform(-2e-3, 2e-3, n)]
+    )
+    # 40 nodes on the flat of the upper plate, just short of touching: 0 < g < δ/2
+    X[:40] = np.column_stack(
+        [rng.uniform(3.05, 3.3, 40), rng.uniform(0.0, 3.0, 40), 1e-3 - rng.uniform(0, 1.2e-5, 40)]
+    )
+    block = SimpleNamespace(
+        X=X,
+        area=rng.uniform(0.5, 1.5, n) * 1e-2,
+        n_owned=n,
+        global_nodes=np.arange(n),
+        V=SimpleNamespace(mesh=SimpleNamespace(comm=MPI.COMM_SELF)),
+        positions=lambda u: X + u[: 3 * n].reshape(-1, 3),
+    )
+    plates = [
+        HolderPlate(1.5, 5.0, side=s, z0=s * 1e-3, center=(1.5, 1.5), edge_radius=0.1)
+        for s in (1, -1)
+    ]
+    punch = Sphere(2.0, (1.5, 1.5, -1.95))  # up 0.05 in through the blank at the centre
+    tools = [punch, *plates]
+    delta = 2.5e-5
+    contact = PenaltyContact(block, tools, 1e3, friction=0.3, smoothing=delta)
+
+    def moved(scale):
+        du = rng.uniform(-scale, scale, 3 * n)
+        du[2 : 3 * 40 : 3] = 0.0  # the band's nodes move in plane only
+        return du
+
+    u0 = moved(2e-4)
+    contact.start_step(u0, 1.0)
+    contact.commit(u0 + moved(1e-4), 0.0)
+    u = u0 + moved(1e-4)
+    f, K = contact.forces(u, 0.0)
+
+    x = block.positions(u)
+    f_ref, K_ref = np.zeros_like(x), np.zeros((n, 3, 3))
+    reached = 0
+    for ti, tool in enumerate(tools):
+        g, nrm, H = tool.gap(x, 0.0)
+        act = g < 0.5 * delta
+        assert act.any() and not act.all(), tool.name
+        reached += int(((g >= 0.0) & act).sum())
+        phi, dphi = contact.pressure_gap(g[act])
+        ka = contact.k * block.area[act]
+        na = nrm[act]
+        f_ref[act] -= (ka * phi)[:, None] * na
+        K_ref[act] += ka[:, None, None] * (
+            dphi[:, None, None] * na[:, :, None] * na[:, None, :] - phi[:, None, None] * H[act]
+        )
+        ft, Kt = contact._friction(ti, np.flatnonzero(act), x, na, H[act], ka, phi, dphi)
+        f_ref[act] += ft
+        K_ref[act] += Kt
+    assert reached > 0  # the band 0 ≤ g < δ/2 was exercised
+    np.testing.assert_array_equal(f, f_ref)
+    np.testing.assert_array_equal(K, K_ref)
+    sub = np.sort(rng.choice(n, 100, replace=False))
+    f_sub, K_sub = contact.forces_at(u, 0.0, sub)
+    np.testing.assert_array_equal(f_sub, f_ref[sub])
+    np.testing.assert_array_equal(K_sub, K_ref[sub])
