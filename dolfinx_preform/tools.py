@@ -153,6 +153,29 @@ class HolderPlate(Tool):
     def gap(self, x, load):
         x = np.asarray(x, float)
         rho = self.edge_radius
+        s = self._plan(x)[-1]
+        hz = self.side * (x[:, 2] - self.z0)
+        flat = (s >= rho) & (hz < rho)
+        if not flat.any():
+            return self._gap_near_rim(x)
+        # over the plate's flat face (plan beyond the rounded rim, not inside the plate):
+        # dist(x, C) is ρ − side·(z − z0), the normal −side e_z, no curvature. These are
+        # the values :meth:`_gap_near_rim` gives there, to the bit (hypot(0, d) = d,
+        # d·(∓1)/d = ∓1, e_z e_zᵀ/d − e_z e_zᵀ/d = 0), at a fraction of its cost: on the
+        # drape most nodes in contact are clamped between the plates.
+        g = np.empty(len(x))
+        grad = np.zeros((len(x), 3))
+        H = np.zeros((len(x), 3, 3))
+        g[flat] = (rho - hz[flat]) - rho
+        grad[flat, 2] = -float(self.side)
+        rest = ~flat
+        if rest.any():
+            g[rest], grad[rest], H[rest] = self._gap_near_rim(x[rest])
+        return g, grad, H
+
+    def _gap_near_rim(self, x):
+        """:meth:`gap` by the general formula (valid at every point)."""
+        rho = self.edge_radius
         sx = np.sign(x[:, 0] - self.center[0])
         sy = np.sign(x[:, 1] - self.center[1])
         # plan signed distance s to the opening's square and its gradient/Hessian (xy)

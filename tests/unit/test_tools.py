@@ -125,6 +125,29 @@ def test_distance_is_the_gap_without_its_derivatives(points, side, load):
         )
 
 
+@given(
+    st.lists(
+        st.tuples(st.floats(-4.5, 4.5), st.floats(-4.5, 4.5), st.floats(-0.5, 0.5)),
+        min_size=1,
+        max_size=20,
+    ),
+    st.sampled_from([1, -1]),
+)
+def test_holder_gap_over_its_flat_face_is_the_general_formula_to_the_bit(points, side):
+    """``HolderPlate.gap`` takes the points over the plate's flat face by a short formula:
+    g, the normal and the curvature must be the general formula's bit for bit (the drape's
+    Newton path depends on them), on a mix of flat, rim, corner, opening and deep points,
+    with a third of them put between the plates beyond the rim."""
+    x = np.array(points)
+    x[::3, 0] = np.sign(x[::3, 0]) * (3.0 + RHO + np.abs(x[::3, 0]) % 1.0) + (x[::3, 0] == 0)
+    x[::3, 2] = 0.01 * side - side * np.abs(x[::3, 2]) % 0.05
+    plate = HolderPlate(3.0, 5.0, side=side, z0=0.01 * side, edge_radius=RHO)
+    got = plate.gap(x, 0.0)
+    want = plate._gap_near_rim(x)
+    for a, b, what in zip(got, want, ("g", "normal", "curvature"), strict=True):
+        np.testing.assert_array_equal(a, b, err_msg=what)
+
+
 @pytest.mark.parametrize(
     "make, field",
     [
