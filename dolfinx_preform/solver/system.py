@@ -27,7 +27,14 @@ from petsc4py import PETSc  # isort: skip
 import dolfinx.fem as fem  # isort: skip
 import dolfinx.fem.petsc as fem_petsc  # isort: skip
 
-__all__ = ["JIT_OPTIONS", "LAGGED_TANGENTS", "CoupledSystem", "CsrAssembly", "Dirichlet"]
+__all__ = [
+    "JIT_OPTIONS",
+    "LAGGED_TANGENTS",
+    "CoupledSystem",
+    "CsrAssembly",
+    "Dirichlet",
+    "TowCsrAssembly",
+]
 
 #: C compiler flags of the membrane kernels (the Hencky strain's derivatives make them the
 #: costliest part of a Newton iteration), and how long a run waits for another process
@@ -135,6 +142,68 @@ class CsrAssembly:
         self._kept = None
 
 
+class TowCsrAssembly:
+    """The tows' tangent Pᵀ J_t P added into J from DOLFINx's CSR, without J_t as a
+    PETSc matrix and without the product.
+
+    P is an injection (:func:`..coupling.injection_matrix`: one 1 per row, a tow dof is
+    one membrane dof), so Pᵀ J_t P is J_t with its rows and columns renumbered as
+    membrane dofs: each of its entries is one entry of J_t, times 1. The tow form is
+    assembled into its CSR (cell by cell, the ghost rows summed into their owners by the
+    reverse scatter, the order PETSc's own assembly sums them in), and its owned rows are
+    added into J at the membrane rows and columns of their tow dofs (``MatSetValues`` per
+    row, global indices; a row owned by another rank goes through PETSc's stash). The
+    renumbering is read off P once: its column in each owned row, and for the ghost
+    columns the owners' values through a forward scatter.
+
+    Measured on the thesis command to 1.5 in: this replaces J_t's assembly into PETSc,
+    the product and J's ``axpy`` (about 0.5 ms an iteration); serially the same J to the
+    bit (tested; each sum is the same sum in the same order).
+    """
+
+    def __init__(self, form, P: PETSc.Mat, Vt):
+        import dolfinx.la as la
+
+        self.form = form
+        self.A = A = fem.create_matrix(form, block_mode=la.BlockMode.expanded)
+        n = A.index_map(0).size_local
+        m0, m1 = P.getOwnershipRange()
+        if m1 - m0 != n:
+            raise ValueError("TowCsrAssembly: P's owned rows are not the tow form's")
+        p_indptr, p_cols, _ = P.getValuesCSR()
+        if not np.array_equal(np.diff(p_indptr), np.ones(n, p_indptr.dtype)):
+            raise ValueError("TowCsrAssembly: P must have one entry in each row")
+        target = fem.Function(Vt)  # the membrane dof of each tow dof, ghosts included
+        bs = Vt.dofmap.index_map_bs
+        if bs * Vt.dofmap.index_map.size_local != n:
+            raise ValueError("TowCsrAssembly: the tow form's rows are not Vt's owned dofs")
+        target.x.array[:n] = p_cols
+        target.x.scatter_forward()
+        cols = A.index_map(1)
+        n_cols = cols.size_local + cols.num_ghosts
+        if n_cols != target.x.array.size:
+            raise ValueError("TowCsrAssembly: the tow form's columns are not Vt's dofs")
+        col_of = np.rint(target.x.array).astype(PETSc.IntType)
+        self._nnz = nnz = int(A.indptr[n])
+        self._indptr = np.ascontiguousarray(A.indptr[: n + 1], dtype=PETSc.IntType)
+        self._indices = np.ascontiguousarray(col_of[A.indices[:nnz]], dtype=PETSc.IntType)
+        self._rows = np.ascontiguousarray(p_cols, dtype=PETSc.IntType)
+
+    def add_to(self, J: PETSc.Mat) -> None:
+        """Assemble the tow form and add Pᵀ J_t P into J (not assembled after)."""
+        A = self.A
+        A.data[:] = 0.0
+        fem.assemble_matrix(A, self.form)
+        A.scatter_reverse()
+        J.setValuesIJV(
+            self._indptr,
+            self._indices,
+            A.data[: self._nnz],
+            addv=PETSc.InsertMode.ADD_VALUES,
+            rowmap=self._rows,
+        )
+
+
 class CoupledSystem:
     """Residual/Jacobian assembly of membrane + tows for the SNES solver.
 
@@ -215,8 +284,7 @@ class CoupledSystem:
         # context ids), and a system that never assembles a Jacobian (the explicit
         # drape's) need not hold one
         self._Js_csr: CsrAssembly | None = None
-        self.Jt = fem_petsc.create_matrix(self.Jt_form)
-        self._PtJP = None
+        self._Jt_csr: TowCsrAssembly | None = None  # made with _Js_csr
         self._tmp_s = self.u.x.petsc_vec.duplicate()
         self.n_owned = self.Vs.dofmap.index_map.size_local * 3
         self.bcs: list[Dirichlet] = []
@@ -355,27 +423,26 @@ class CoupledSystem:
         self.tow.update_tangent_force()
         J.zeroEntries()
         forms = self._newton_forms
-        self.Jt.zeroEntries()
-        fem_petsc.assemble_matrix(self.Jt, self.Jt_form if forms is None else forms["Jt"])
-        self.Jt.assemble()
-        if self._PtJP is None:
-            self._PtJP = self.Jt.ptap(self.P)
-        else:
-            self.Jt.ptap(self.P, result=self._PtJP)
         if self._Js_csr is None:
+            Jt_form = self.Jt_form if forms is None else forms["Jt"]
+            if forms is not None:
+                self._restricted_pattern(J)
+            self._Jt_csr = TowCsrAssembly(Jt_form, self.P, self.Vt)
             if forms is None:
                 self._Js_csr = CsrAssembly(self.Js_form, J, self._Js_parts)
             else:
-                self._restricted_pattern(J)
                 self._Js_csr = CsrAssembly(forms["Js"], J, forms["Js_parts"])
         self._Js_csr.insert(J)
         J.assemble()
-        J.axpy(1.0, self._PtJP, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        self._Jt_csr.add_to(J)
         if self.nodal_terms:
+            # the tows' off-process rows in first, so that each entry sums as before
+            # (J_s + Pᵀ J_t P, then the nodal blocks)
+            J.assemble(PETSc.Mat.AssemblyType.FLUSH)
             with x.localForm() as xl:
                 for term in self.nodal_terms:
                     term.add_jacobian(xl.array_r, J, self._load, self.node_weights)
-            J.assemble()
+        J.assemble()
         J.zeroRowsColumns(self._bc_rows_global, diag=1.0)
         self.timers["jacobian"] += time.perf_counter() - t0
 
@@ -388,7 +455,17 @@ class CoupledSystem:
         18). About a third of the whole blank's, so the reduced system's PtAP and J's
         other operations cost about a third."""
         insert = PETSc.InsertMode.INSERT_VALUES  # zeros, before the shells' values
-        indptr, indices, _ = self._PtJP.getValuesCSR()
+        # Pᵀ J_t P's pattern as PETSc's product gives it (J_t created from the whole
+        # blank's form, the restricted one assembled into it): the pattern of the runs
+        # measured since session 18, made once, here only
+        Jt = fem_petsc.create_matrix(self.Jt_form)
+        Jt.zeroEntries()
+        fem_petsc.assemble_matrix(Jt, self._newton_forms["Jt"])
+        Jt.assemble()
+        PtJP = Jt.ptap(self.P)
+        indptr, indices, _ = PtJP.getValuesCSR()
+        PtJP.destroy()
+        Jt.destroy()
         J.setValuesCSR(indptr, indices, np.zeros(len(indices)), addv=insert)
         imap = self.Vs.dofmap.index_map
         r0 = imap.local_range[0]

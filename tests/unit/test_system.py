@@ -136,3 +136,42 @@ def test_mip_changes_iterations_not_the_solution(comm, bias_case):
     if MPI.COMM_WORLD.rank == 0:
         print(f"Newton iterations, 2 steps to 4 %: MIP {o_mip.newton_iterations}, "
               f"exact tangent {o_exact.newton_iterations}")  # fmt: skip
+
+
+def test_tows_added_from_their_csr_are_the_product_pt_jt_p(comm):
+    """TowCsrAssembly adds Pᵀ J_t P into a matrix by renumbering J_t's CSR rows and
+    columns through the injection P; against PETSc's product of the assembled J_t: the
+    same entries to the bit serially (each is the same sum in the same order), and to
+    round-off at two ranks (the stash may sum the ghost rows in another order; measured:
+    the same to the bit here too)."""
+    import dolfinx.fem.petsc as fp
+    from petsc4py import PETSc
+
+    from dolfinx_preform.solver.system import TowCsrAssembly
+
+    system = _system(comm, mip=False)
+    x = _deformed_state(system)
+    system._set_state(x)
+    Jt = fp.create_matrix(system.Jt_form)
+    Jt.zeroEntries()
+    fp.assemble_matrix(Jt, system.Jt_form)
+    Jt.assemble()
+    want = Jt.ptap(system.P)
+    got = fp.create_matrix(system.Js_form)  # Pᵀ J_t P's pattern lies in J_s's
+    got.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)  # nothing in it yet
+    TowCsrAssembly(system.Jt_form, system.P, system.Vt).add_to(got)
+    got.assemble()
+    scale = want.norm(PETSc.NormType.INFINITY)
+    assert scale > 1e3  # the tows are stretched and stiff
+    rows = range(*got.getOwnershipRange())
+    diff = got.copy()
+    diff.axpy(-1.0, want, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+    if comm.size == 1:
+        for r in rows:  # entry by entry, where the product has them
+            cols, vals = want.getRow(r)
+            np.testing.assert_array_equal(got.getValues([r], cols)[0], vals)
+        assert diff.norm(PETSc.NormType.INFINITY) == 0.0
+    else:
+        assert diff.norm(PETSc.NormType.INFINITY) <= 1e-14 * scale
+    for m in (Jt, want, got, diff):
+        m.destroy()
