@@ -40,6 +40,7 @@ import numpy as np
 from mpi4py import MPI
 
 from .. import compat  # noqa: F401
+from ..exceptions import InputError
 
 from petsc4py import PETSc  # isort: skip
 
@@ -216,7 +217,17 @@ class NewtonSolver:
         self._residuals: list[float] = []
         self._stalled = False
         self._fnorms: list[float] = []  # ‖F‖ per iteration, for the stall test
-        self.snes = self._make_snes()
+        try:
+            self.snes = self._make_snes()
+        except PETSc.Error as e:  # an option PETSc cannot take (its own lines say which)
+            for k in self.options:
+                opts.delValue(f"{self.prefix}{k}")
+            raise InputError(
+                "solver.petsc_options",
+                f"PETSc refused the solver's options (PETSc error {e.ierr}; its message "
+                "above names the option): each must be a PETSc option name without the "
+                "leading '-' and a value it accepts, e.g. snes_monitor = \"ascii\"",
+            ) from None
         self.rebuilds = 0  # SNES objects replaced after a PETSc error (see solve)
         self.solve_time = 0.0  # seconds inside SNES (assembly callbacks included)
 

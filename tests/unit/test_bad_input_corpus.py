@@ -96,6 +96,8 @@ RUN_SET = [
     # solver and output
     (["--set", "solver.rtol=1"], "solver.rtol"),
     (["--set", "solver.petsc_options.ksp_rtol=nan"], "solver.petsc_options.ksp_rtol"),
+    # a value PETSc itself refuses (a viewer named "true"): its error, not a traceback
+    (["--set", "solver.petsc_options.snes_monitor=true"], "solver.petsc_options"),
     (["--set", "output.every=0"], "output.every"),
     (["--set", "output.checkpoint_every=-1"], "output.checkpoint_every"),
     # unknown keys, bad --set syntax
