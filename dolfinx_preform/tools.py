@@ -160,9 +160,10 @@ class HolderPlate(Tool):
             return self._gap_near_rim(x)
         # over the plate's flat face (plan beyond the rounded rim, not inside the plate):
         # dist(x, C) is ρ − side·(z − z0), the normal −side e_z, no curvature. These are
-        # the values :meth:`_gap_near_rim` gives there, to the bit (hypot(0, d) = d,
-        # d·(∓1)/d = ∓1, e_z e_zᵀ/d − e_z e_zᵀ/d = 0), at a fraction of its cost: on the
-        # drape most nodes in contact are clamped between the plates.
+        # the values :meth:`_gap_near_rim` gives there to the bit, at every finite point
+        # (hypot(0, d) = d, d·(∓1)/d = ∓1, e_z e_zᵀ/d − e_z e_zᵀ/d = 0; at z = ±inf it
+        # would give NaN normals), at a fraction of its cost: on the drape most nodes in
+        # contact are clamped between the plates.
         g = np.empty(len(x))
         grad = np.zeros((len(x), 3))
         H = np.zeros((len(x), 3, 3))

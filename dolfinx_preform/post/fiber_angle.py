@@ -59,7 +59,9 @@ def fiber_angle_values(mesh, u=None) -> np.ndarray:
     """The full angle (degrees) between the two quad diagonals of every local cell
     (owned and ghost), in numpy: the same angle as :func:`fiber_angle_expression`, whose
     diagonals at the centre are d₊ = x₃ − x₀ and d₋ = x₁ − x₂ (DOLFINx's corners v0 =
-    (0,0), v1 = (1,0), v2 = (0,1), v3 = (1,1)), without compiling an expression."""
+    (0,0), v1 = (1,0), v2 = (0,1), v3 = (1,1)), without compiling an expression. A
+    degenerate cell (a diagonal of zero length) or a non-finite u gives NaN here, where
+    the compiled expression's clamp (fmin/fmax) would give 0°."""
     X, x = cell_node_positions(mesh, u)
     d_plus = np.sign(X[:, 3, 0] - X[:, 0, 0])[:, None] * (x[:, 3] - x[:, 0])
     d_minus = np.sign(X[:, 1, 0] - X[:, 2, 0])[:, None] * (x[:, 1] - x[:, 2])

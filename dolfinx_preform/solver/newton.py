@@ -199,10 +199,12 @@ class NewtonSolver:
         merged = {**DEFAULT_OPTIONS, **getattr(system, "newton_defaults", {}), **(options or {})}
         self.options = {k: v for k, v in merged.items() if v is not None}
         opts = PETSc.Options()
+        placed = []  # the keys set here (not those the command line set)
         for k, v in self.options.items():
             key = f"{self.prefix}{k}"
             if not opts.hasName(key):  # the command line wins over the defaults
                 opts[key] = v
+                placed.append(key)
         self._comm = comm
         self.reduction = reduction
         self._Jr: PETSc.Mat | None = None  # Sᵀ J S, made at the first solve
@@ -219,14 +221,17 @@ class NewtonSolver:
         self._fnorms: list[float] = []  # ‖F‖ per iteration, for the stall test
         try:
             self.snes = self._make_snes()
-        except PETSc.Error as e:  # an option PETSc cannot take (its own lines say which)
-            for k in self.options:
-                opts.delValue(f"{self.prefix}{k}")
+        except PETSc.Error as e:  # an option PETSc cannot take
+            for key in placed:
+                opts.delValue(key)
+            # PETSc's own last line says what it refused ("Unsupported viewer true")
+            said = [ln.split("]", 1)[-1].strip() for ln in str(e).splitlines()[1:]]
+            why = f": {said[-1]}" if said and said[-1] else ""
             raise InputError(
                 "solver.petsc_options",
-                f"PETSc refused the solver's options (PETSc error {e.ierr}; its message "
-                "above names the option): each must be a PETSc option name without the "
-                "leading '-' and a value it accepts, e.g. snes_monitor = \"ascii\"",
+                f"PETSc refused the solver's options (PETSc error {e.ierr}{why}); each "
+                "must be a PETSc option name without the leading '-' and a value PETSc "
+                'accepts for it, e.g. snes_monitor = "ascii"',
             ) from None
         self.rebuilds = 0  # SNES objects replaced after a PETSc error (see solve)
         self.solve_time = 0.0  # seconds inside SNES (assembly callbacks included)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import ufl
+from mpi4py import MPI
 
 from .. import compat
 from ..coupling import injection_matrix
@@ -157,33 +158,31 @@ class TowCsrAssembly:
     columns the owners' values through a forward scatter.
 
     Measured on the thesis command to 1.5 in: this replaces J_t's assembly into PETSc,
-    the product and J's ``axpy`` (about 0.5 ms an iteration); serially the same J to the
-    bit (tested; each sum is the same sum in the same order).
+    the product and J's ``axpy`` (``SNESJacobianEval`` 3.85 → 3.55 s for 956 Jacobians,
+    0.3 ms each); the same J to the bit serially (tested: each sum is the same sum in the
+    same order) and at two ranks on the drape's meshes (measured; tested to 1e-14).
     """
 
-    def __init__(self, form, P: PETSc.Mat, Vt):
+    def __init__(self, form, P: PETSc.Mat):
         import dolfinx.la as la
 
         self.form = form
         self.A = A = fem.create_matrix(form, block_mode=la.BlockMode.expanded)
         n = A.index_map(0).size_local
         m0, m1 = P.getOwnershipRange()
-        if m1 - m0 != n:
-            raise ValueError("TowCsrAssembly: P's owned rows are not the tow form's")
         p_indptr, p_cols, _ = P.getValuesCSR()
-        if not np.array_equal(np.diff(p_indptr), np.ones(n, p_indptr.dtype)):
-            raise ValueError("TowCsrAssembly: P must have one entry in each row")
-        target = fem.Function(Vt)  # the membrane dof of each tow dof, ghosts included
-        bs = Vt.dofmap.index_map_bs
-        if bs * Vt.dofmap.index_map.size_local != n:
-            raise ValueError("TowCsrAssembly: the tow form's rows are not Vt's owned dofs")
-        target.x.array[:n] = p_cols
-        target.x.scatter_forward()
-        cols = A.index_map(1)
-        n_cols = cols.size_local + cols.num_ghosts
-        if n_cols != target.x.array.size:
-            raise ValueError("TowCsrAssembly: the tow form's columns are not Vt's dofs")
-        col_of = np.rint(target.x.array).astype(PETSc.IntType)
+        ok = m1 - m0 == n and np.array_equal(np.diff(p_indptr), np.ones(m1 - m0, np.int64))
+        if not P.getComm().tompi4py().allreduce(ok, op=MPI.LAND):  # every rank raises
+            raise ValueError(
+                "TowCsrAssembly: P must have the tow form's owned rows, one entry in each"
+            )
+        # the membrane dof of each CSR column: the owned ones from P's rows, the ghosts
+        # from their owners, on the CSR's own column map (it holds more ghosts than Vt's
+        # where a rank boundary cuts a tow: the tow mesh has no ghost cells)
+        target = la.vector(A.index_map(1), 1)
+        target.array[:n] = p_cols
+        target.scatter_forward()
+        col_of = np.rint(target.array).astype(PETSc.IntType)
         self._nnz = nnz = int(A.indptr[n])
         self._indptr = np.ascontiguousarray(A.indptr[: n + 1], dtype=PETSc.IntType)
         self._indices = np.ascontiguousarray(col_of[A.indices[:nnz]], dtype=PETSc.IntType)
@@ -427,7 +426,7 @@ class CoupledSystem:
             Jt_form = self.Jt_form if forms is None else forms["Jt"]
             if forms is not None:
                 self._restricted_pattern(J)
-            self._Jt_csr = TowCsrAssembly(Jt_form, self.P, self.Vt)
+            self._Jt_csr = TowCsrAssembly(Jt_form, self.P)
             if forms is None:
                 self._Js_csr = CsrAssembly(self.Js_form, J, self._Js_parts)
             else:

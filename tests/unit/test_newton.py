@@ -285,3 +285,23 @@ def test_the_reduced_tangent_s_product_is_petsc_s_default_to_the_bit():
     with pytest.raises(PETSc.Error):
         _ptap(J, wrong)
     assert not PETSc.Options().hasName("matptap_via")
+
+
+def test_an_option_petsc_refuses_is_an_input_error_naming_it():
+    """An option PETSc cannot take (a monitor viewer named "true") is an InputError on
+    solver.petsc_options that quotes PETSc's reason; the options the solver put into
+    PETSc's database are taken out again, one set beforehand (the command line) stays."""
+    from dolfinx_preform.exceptions import InputError
+
+    opts = PETSc.Options()
+    opts["refused_snes_max_it"] = 7  # as if from the command line
+    try:
+        with pytest.raises(InputError) as e:
+            NewtonSolver(Cubic(), {"snes_monitor": "true"}, prefix="refused_")
+        assert e.value.field == "solver.petsc_options"
+        assert "Unsupported viewer true" in e.value.message
+        assert not opts.hasName("refused_snes_monitor")
+        assert not opts.hasName("refused_snes_rtol")  # a default the solver had set
+        assert opts.getInt("refused_snes_max_it") == 7
+    finally:
+        opts.delValue("refused_snes_max_it")

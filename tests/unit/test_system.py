@@ -143,7 +143,8 @@ def test_tows_added_from_their_csr_are_the_product_pt_jt_p(comm):
     columns through the injection P; against PETSc's product of the assembled J_t: the
     same entries to the bit serially (each is the same sum in the same order), and to
     round-off at two ranks (the stash may sum the ghost rows in another order; measured:
-    the same to the bit here too)."""
+    the same to the bit here too). The checkerboard's partition keeps each tow on one
+    rank; a tow cut by a rank boundary is the next test's."""
     import dolfinx.fem.petsc as fp
     from petsc4py import PETSc
 
@@ -159,7 +160,7 @@ def test_tows_added_from_their_csr_are_the_product_pt_jt_p(comm):
     want = Jt.ptap(system.P)
     got = fp.create_matrix(system.Js_form)  # Pᵀ J_t P's pattern lies in J_s's
     got.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)  # nothing in it yet
-    TowCsrAssembly(system.Jt_form, system.P, system.Vt).add_to(got)
+    TowCsrAssembly(system.Jt_form, system.P).add_to(got)
     got.assemble()
     scale = want.norm(PETSc.NormType.INFINITY)
     assert scale > 1e3  # the tows are stretched and stiff
@@ -174,4 +175,51 @@ def test_tows_added_from_their_csr_are_the_product_pt_jt_p(comm):
     else:
         assert diff.norm(PETSc.NormType.INFINITY) <= 1e-14 * scale
     for m in (Jt, want, got, diff):
+        m.destroy()
+
+
+def test_tows_cut_by_a_rank_boundary_are_added_as_the_product(comm):
+    """A chain of 2-node trusses in 3D cut by the rank boundaries (DOLFINx's interval
+    mesh, no ghost cells): its CSR's column map holds ghost dofs that the function space
+    does not, which must get their membrane numbers too. Here the "membrane" is the
+    chain itself, renumbered through a P built from the node indices as the drape's is;
+    against PETSc's Pᵀ J_t P to 1e-14 (to the bit serially)."""
+    import dolfinx.fem as fem
+    import dolfinx.fem.petsc as fp
+    import dolfinx.mesh as dmesh
+    import ufl
+    from petsc4py import PETSc
+
+    from dolfinx_preform.coupling import injection_matrix
+    from dolfinx_preform.solver.system import TowCsrAssembly
+
+    n = 40
+    chain = dmesh.create_interval(comm, n, [0.0, 2.0], ghost_mode=dmesh.GhostMode.none)
+    V = fem.functionspace(chain, ("Lagrange", 1, (3,)))
+    P = injection_matrix(V, V, n + 1)
+    u, v, du = fem.Function(V), ufl.TestFunction(V), ufl.TrialFunction(V)
+    X = V.tabulate_dof_coordinates()
+    u.x.array[:] = np.column_stack([0.1 * X[:, 0] ** 2, np.sin(X[:, 0]), 0 * X[:, 0]]).ravel()
+    k = 1.0 + ufl.dot(u, u)  # a tangent that depends on the state, entries all different
+    form = fem.form(k * ufl.inner(ufl.grad(du), ufl.grad(v)) * ufl.dx)
+    Jt = fp.create_matrix(form)
+    Jt.zeroEntries()
+    fp.assemble_matrix(Jt, form)
+    Jt.assemble()
+    want = Jt.ptap(P)
+    got = fp.create_matrix(form)
+    got.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
+    tow = TowCsrAssembly(form, P)
+    cols = tow.A.index_map(1)
+    extra = cols.num_ghosts - V.dofmap.index_map_bs * V.dofmap.index_map.num_ghosts
+    if comm.size > 1:  # the case this test is for: more ghost columns than ghost dofs
+        assert comm.allreduce(extra, op=MPI.MAX) > 0
+    tow.add_to(got)
+    got.assemble()
+    diff = got.copy()
+    diff.axpy(-1.0, want, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+    scale = want.norm(PETSc.NormType.INFINITY)
+    assert scale > 10.0
+    assert diff.norm(PETSc.NormType.INFINITY) <= (0.0 if comm.size == 1 else 1e-14) * scale
+    for m in (Jt, want, got, diff, P):
         m.destroy()

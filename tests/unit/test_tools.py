@@ -140,12 +140,13 @@ def test_holder_gap_over_its_flat_face_is_the_general_formula_to_the_bit(points,
     with a third of them put between the plates beyond the rim."""
     x = np.array(points)
     x[::3, 0] = np.sign(x[::3, 0]) * (3.0 + RHO + np.abs(x[::3, 0]) % 1.0) + (x[::3, 0] == 0)
-    x[::3, 2] = 0.01 * side - side * np.abs(x[::3, 2]) % 0.05
+    x[::3, 2] = 0.01 * side - side * (np.abs(x[::3, 2]) % 0.05)  # short of the plate
     plate = HolderPlate(3.0, 5.0, side=side, z0=0.01 * side, edge_radius=RHO)
     got = plate.gap(x, 0.0)
     want = plate._gap_near_rim(x)
     for a, b, what in zip(got, want, ("g", "normal", "curvature"), strict=True):
-        np.testing.assert_array_equal(a, b, err_msg=what)
+        # the bits themselves (assert_array_equal takes -0.0 for +0.0)
+        np.testing.assert_array_equal(a.view(np.uint64), b.view(np.uint64), err_msg=what)
 
 
 @pytest.mark.parametrize(
