@@ -31,9 +31,11 @@ The drape limits how deep an update takes a node into a tool it does not touch y
 from __future__ import annotations
 
 import contextlib
+import inspect
 import itertools
 import math
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -249,11 +251,11 @@ class NewtonSolver:
                 snes.setJacobian(self._guarded(self._reduced_jacobian), self._Jr)
         snes.setFromOptions()
         snes.getKSP().setFromOptions()
-        snes.setMonitor(lambda _s, _it, norm: self._residuals.append(float(norm)))
+        snes.setMonitor(self._guarded(self._monitor))
         if self.step_limiter is not None:
             snes.setLineSearchPreCheck(self._guarded(self._precheck))
         if self.stall_iterations:
-            snes.setConvergenceTest(self._converged)
+            snes.setConvergenceTest(self._guarded(self._converged))
         return snes
 
     # -- the reduced system (u = S ũ) -------------------------------------------------------
@@ -382,16 +384,34 @@ class NewtonSolver:
     def _guarded(self, callback):
         """``callback`` for SNES, keeping the message of a Python exception it raises:
         petsc4py turns that into a PETSc error (101 in 3.26, -1 in Debian's 3.22) and
-        drops the text."""
+        drops the text.
+
+        The callback is held weakly (a bound method through ``weakref.WeakMethod``), and
+        this solver too: SNES keeps its callbacks in C, where Python's garbage collector
+        cannot see them, so strong ones made a cycle (solver → SNES → callback → solver)
+        that kept every run alive with its meshes, and about 30 MPI communicators a run:
+        a study of some 60 runs in one process exhausted MPICH's 2048 (measured; the
+        np=2 restart tests came within 30 of it)."""
+        owner = weakref.ref(self)
+        if inspect.ismethod(callback):
+            method = weakref.WeakMethod(callback)
+        else:
+            method = lambda: callback  # noqa: E731  (a plain function: held as it is)
 
         def call(*args):
+            solver, fn = owner(), method()
+            if solver is None or fn is None:  # pragma: no cover - SNES outlived them
+                raise RuntimeError("the Newton solver of this SNES was collected")
             try:
-                return callback(*args)
+                return fn(*args)
             except Exception as e:
-                self._callback_error = f"{type(e).__name__}: {e}"
+                solver._callback_error = f"{type(e).__name__}: {e}"
                 raise
 
         return call
+
+    def _monitor(self, _snes, _it, norm):
+        self._residuals.append(float(norm))
 
     def _converged(self, snes, it, norms):
         """PETSc's default test (``SNESConvergedDefault``: absolute, relative, step and

@@ -305,3 +305,24 @@ def test_an_option_petsc_refuses_is_an_input_error_naming_it():
         assert opts.getInt("refused_snes_max_it") == 7
     finally:
         opts.delValue("refused_snes_max_it")
+
+
+def test_a_dropped_solver_is_collected_with_its_snes():
+    """SNES keeps its callbacks in C, out of sight of Python's garbage collector: held
+    strongly they made a cycle (solver → SNES → callback → solver) that kept every run
+    alive with its meshes and MPI communicators (a study of ~60 runs in one process then
+    exhausted MPICH's 2048). Function, Jacobian, monitor and convergence test are set
+    here (the line-search pre-check goes through the same wrapper)."""
+    import gc
+    import weakref
+
+    system = Cubic()
+    newton = NewtonSolver(system, stall_iterations=2)
+    x = system.F.duplicate()
+    x.set(-2.0)
+    res = newton.solve(x)  # not destroyed after (as _solve_once does)
+    assert res.converged and res.residuals  # the callbacks ran through the weak wrappers
+    alive = weakref.ref(newton)
+    del newton
+    gc.collect()
+    assert alive() is None
