@@ -7,7 +7,8 @@ the symmetry eliminated, a quarter of the blank assembled) to ``--to`` in, takes
 reduced tangent Newton factorised last (1825 unknowns on the thesis mesh), and times a
 numeric factorisation plus one solve with each direct solver this PETSc build has, the
 symbolic analysis reused as Newton reuses it (the pattern does not change). Newton uses
-MUMPS through PCREDUNDANT with ICNTL(7) = 7 (automatic ordering) and ICNTL(14) = 400
+MUMPS through PCREDUNDANT with ICNTL(7) = 7 (automatic ordering), ICNTL(8) = 0 (no
+scaling, since session 20) and ICNTL(14) = 400
 (:data:`dolfinx_preform.solver.newton.REDUCED_MUMPS`). Solvers this build lacks are
 listed as such. Reports the median ms and the relative residual of the solve. Serial
 only (the reduced LU is redundant: every rank factorises the whole matrix). Results in
@@ -38,7 +39,11 @@ OUT = HERE / "results" / "reduced_lu.json"
 #: packages a PETSc build may have (most PyPI builds do not).
 VARIANTS = [
     (
-        "mumps (Newton's: ICNTL(7) = 7, ICNTL(14) = 400)",
+        "mumps (Newton's since session 20: ICNTL(7) = 7, ICNTL(8) = 0, ICNTL(14) = 400)",
+        {"mat_mumps_icntl_7": 7, "mat_mumps_icntl_8": 0, "mat_mumps_icntl_14": 400},
+    ),
+    (
+        "mumps (Newton's before session 20: ICNTL(7) = 7, ICNTL(14) = 400, MUMPS' scaling)",
         {"mat_mumps_icntl_7": 7, "mat_mumps_icntl_14": 400},
     ),
     ("mumps ICNTL(7) = 7, MUMPS' own workspace (ICNTL(14) = 20)", {"mat_mumps_icntl_7": 7}),
@@ -47,6 +52,17 @@ VARIANTS = [
     ("mumps QAMD (ICNTL(7) = 6)", {"mat_mumps_icntl_7": 6}),
     ("mumps METIS (ICNTL(7) = 5)", {"mat_mumps_icntl_7": 5}),
     ("mumps block low-rank (ICNTL(35) = 1)", {"mat_mumps_icntl_35": 1, "mat_mumps_cntl_7": 1e-12}),
+    # session 20: the preprocessing and the pivoting (Newton's ordering, ICNTL(7) = 7)
+    (
+        "mumps no column permutation (ICNTL(6) = 0)",
+        {"mat_mumps_icntl_7": 7, "mat_mumps_icntl_6": 0},
+    ),
+    (
+        "mumps neither (ICNTL(6) = ICNTL(8) = 0)",
+        {"mat_mumps_icntl_7": 7, "mat_mumps_icntl_6": 0, "mat_mumps_icntl_8": 0},
+    ),
+    ("mumps pivot threshold 0 (CNTL(1) = 0)", {"mat_mumps_icntl_7": 7, "mat_mumps_cntl_1": 0.0}),
+    ("mumps pivot threshold 1e-3 (CNTL(1))", {"mat_mumps_icntl_7": 7, "mat_mumps_cntl_1": 1e-3}),
 ]
 VARIANTS = [(n, {"pc_factor_mat_solver_type": "mumps", **o}) for n, o in VARIANTS]
 VARIANTS += [

@@ -112,11 +112,18 @@ LINEAR_SOLVERS: dict[str, dict[str, object]] = {
 #: one process (cell 1/2 in, symmetry eliminated) parted at the second factorisation in
 #: the last digits, so restarts would not repeat a run. Redundant, they agree to the bit;
 #: the reduced system has a quarter of the unknowns (about 7000 on the thesis mesh).
+#:
+#: MUMPS' scaling is off (ICNTL(8) = 0; its default, 77, computes one at every
+#: factorisation): on the thesis drape's reduced tangent at 2.0 in (1825 unknowns) a
+#: factorisation and solve take 2.80 against 3.56 ms, the solve's residual 1.6e-10
+#: against 1.8e-10 (benchmarks/reduced_lu.py); the faster thesis command to 2.0 in takes
+#: the same 2146 against 2141 iterations in 20.1 against 22.2 s (README, "Session 20").
 REDUCED_MUMPS: dict[str, object] = {
     "pc_type": "redundant",
     "redundant_pc_type": "lu",
     "redundant_pc_factor_mat_solver_type": "mumps",
     "redundant_mat_mumps_icntl_7": 7,
+    "redundant_mat_mumps_icntl_8": 0,
     "redundant_mat_mumps_icntl_14": 400,
     **{k: None for k in DEFAULT_OPTIONS if k.startswith("redistribute_")},
 }
