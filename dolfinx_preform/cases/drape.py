@@ -707,8 +707,8 @@ class Drape:
         snes.setTolerances(max_it=1)
         try:
             self.newton.solve(x)
-        finally:
-            snes.setTolerances(rtol=rtol, atol=atol, stol=stol, max_it=max_it)
+        finally:  # on the solver's SNES now: a PETSc error in the solve replaces it
+            self.newton.snes.setTolerances(rtol=rtol, atol=atol, stol=stol, max_it=max_it)
         self.inertia.restore(snap)
         x.destroy()
 

@@ -254,7 +254,19 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
     if out_cfg.plots and comm.rank == 0 and outcome.history:
         _plots(run, outcome, frames, Path(run_dir))
+    release_solver(run)
     return outcome, run_dir
+
+
+def release_solver(run) -> None:
+    """Destroy the run's Newton solver (SNES, KSP, the factorisation), on every rank at
+    this same point of the run. Collective. Dropped, a parallel PETSc object is only
+    parked by petsc4py until a collective clean-up that nothing calls (a one-rank one is
+    destroyed at once), so a study of many runs at two ranks kept every run's MUMPS
+    factors until the end."""
+    newton = getattr(run, "newton", None)
+    if newton is not None:
+        newton.destroy()
 
 
 def _plots(run, outcome, frames, run_dir: Path):

@@ -111,13 +111,15 @@ LINEAR_SOLVERS: dict[str, dict[str, object]] = {
 #: MUMPS on the reduced drape at two ranks was not deterministic: two identical runs in
 #: one process (cell 1/2 in, symmetry eliminated) parted at the second factorisation in
 #: the last digits, so restarts would not repeat a run. Redundant, they agree to the bit;
-#: the reduced system has a quarter of the unknowns (about 7000 on the thesis mesh).
+#: the reduced system has about a quarter of the unknowns (1825 of 7203 on the thesis
+#: mesh).
 #:
 #: MUMPS' scaling is off (ICNTL(8) = 0; its default, 77, computes one at every
 #: factorisation): on the thesis drape's reduced tangent at 2.0 in (1825 unknowns) a
-#: factorisation and solve take 2.80 against 3.56 ms, the solve's residual 1.6e-10
-#: against 1.8e-10 (benchmarks/reduced_lu.py); the faster thesis command to 2.0 in takes
-#: the same 2146 against 2141 iterations in 20.1 against 22.2 s (README, "Session 20").
+#: factorisation and solve take 2.80 against 3.56 ms, the solve's relative residual
+#: 9.6e-10 against 1.1e-9 (benchmarks/reduced_lu.py); the faster thesis command to
+#: 2.0 in takes 2146 against 2141 iterations in 20.1 against 22.2 s (README, "Session
+#: 20"). The implicit drape's defaults use this preset too (the symmetry eliminated).
 REDUCED_MUMPS: dict[str, object] = {
     "pc_type": "redundant",
     "redundant_pc_type": "lu",
