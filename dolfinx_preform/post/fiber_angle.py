@@ -16,9 +16,9 @@ a bias-extension specimen scissors. The half fiber angle (tow to load axis) is h
 it. Degrees. Cells that carry no tow get NaN (no crossing there).
 
 :func:`fiber_angle_field` computes it in numpy from the corner positions
-(:func:`fiber_angle_values`, 0.2 ms on the thesis blank); :func:`fiber_angle_expression`
-is the same angle in UFL, for forms and for the test that the two agree (compiling it
-took 3 ms at every call, which the drape paid at every step).
+(:func:`fiber_angle_values`, 0.3 ms on the thesis blank, median of 50);
+:func:`fiber_angle_expression` is the same angle in UFL, for forms and for the test that
+the two agree (compiling it took 3 ms at every call, which the drape paid at every step).
 """
 
 from __future__ import annotations

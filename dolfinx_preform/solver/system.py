@@ -423,13 +423,12 @@ class CoupledSystem:
         J.zeroEntries()
         forms = self._newton_forms
         if self._Js_csr is None:
-            Jt_form = self.Jt_form if forms is None else forms["Jt"]
-            if forms is not None:
-                self._restricted_pattern(J)
-            self._Jt_csr = TowCsrAssembly(Jt_form, self.P)
             if forms is None:
+                self._Jt_csr = TowCsrAssembly(self.Jt_form, self.P)
                 self._Js_csr = CsrAssembly(self.Js_form, J, self._Js_parts)
             else:
+                self._restricted_pattern(J)
+                self._Jt_csr = TowCsrAssembly(forms["Jt"], self.P)
                 self._Js_csr = CsrAssembly(forms["Js"], J, forms["Js_parts"])
         self._Js_csr.insert(J)
         J.assemble()

@@ -101,12 +101,17 @@ def test_sphere_and_plane_match_finite_differences():
         assert eg < 1e-7 and eh < 1e-4
 
 
+#: up to 20 points round the thesis tools: inside and outside the opening, above, between
+#: and 0.5 in into the plates
+POINTS = st.lists(
+    st.tuples(st.floats(-4.5, 4.5), st.floats(-4.5, 4.5), st.floats(-0.5, 0.5)),
+    min_size=1,
+    max_size=20,
+)
+
+
 @given(
-    st.lists(
-        st.tuples(st.floats(-4.5, 4.5), st.floats(-4.5, 4.5), st.floats(-0.5, 0.5)),
-        min_size=1,
-        max_size=20,
-    ),
+    POINTS,
     st.sampled_from([1, -1]),
     st.floats(-1.0, 3.0),
 )
@@ -126,11 +131,7 @@ def test_distance_is_the_gap_without_its_derivatives(points, side, load):
 
 
 @given(
-    st.lists(
-        st.tuples(st.floats(-4.5, 4.5), st.floats(-4.5, 4.5), st.floats(-0.5, 0.5)),
-        min_size=1,
-        max_size=20,
-    ),
+    POINTS,
     st.sampled_from([1, -1]),
 )
 def test_holder_gap_over_its_flat_face_is_the_general_formula_to_the_bit(points, side):
