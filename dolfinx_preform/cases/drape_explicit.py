@@ -85,6 +85,7 @@ from ..solver.explicit import (
     lumped_mass,
     stable_time_step,
 )
+from ..solver.lifetime import release_run
 from .bias_extension import RunOutcome
 from .drape import HISTORY_COLUMNS, MEASURED, Drape
 
@@ -776,4 +777,5 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
     if out_cfg.plots and comm.rank == 0 and outcome.history:
         _plots(run, outcome, frames, Path(run_dir))
     comm.barrier()
+    release_run(xrun, run, comm=comm)
     return outcome, run_dir

@@ -34,7 +34,8 @@ from ..results import (
     prepare_run_directory,
     write_json_atomic,
 )
-from .runner import UNITS, release_solver
+from ..solver.lifetime import release_run
+from .runner import UNITS
 
 __all__ = ["drape_summary", "run_drape"]
 
@@ -148,7 +149,7 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
     if out_cfg.plots and comm.rank == 0 and outcome.history:
         _plots(run, outcome, frames, Path(run_dir))
     comm.barrier()  # every rank returns once the pictures are on disk
-    release_solver(run)
+    release_run(run, comm=comm)
     return outcome, run_dir
 
 

@@ -33,6 +33,7 @@ from ..results import (
     prepare_run_directory,
     write_json_atomic,
 )
+from ..solver.lifetime import release_run
 
 __all__ = ["UNITS", "run_case"]
 
@@ -254,19 +255,8 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
     if out_cfg.plots and comm.rank == 0 and outcome.history:
         _plots(run, outcome, frames, Path(run_dir))
-    release_solver(run)
+    release_run(run, explicit, comm=comm)  # a study's runs leave no PETSc objects behind
     return outcome, run_dir
-
-
-def release_solver(run) -> None:
-    """Destroy the run's Newton solver (SNES, KSP, the factorisation), on every rank at
-    this same point of the run. Collective. Dropped, a parallel PETSc object is only
-    parked by petsc4py until a collective clean-up that nothing calls (a one-rank one is
-    destroyed at once), so a study of many runs at two ranks kept every run's MUMPS
-    factors until the end."""
-    newton = getattr(run, "newton", None)
-    if newton is not None:
-        newton.destroy()
 
 
 def _plots(run, outcome, frames, run_dir: Path):

@@ -58,6 +58,7 @@ from ..materials.mooney_rivlin import THESIS_TUNED, MooneyRivlin, MooneyRivlinPa
 from ..materials.transition_medium import TransitionMedium
 from ..mesh import load_preform
 from ..post.measures import corner_jacobians
+from ..solver.lifetime import release_run
 from ..solver.newton import NewtonSolver
 from ..solver.system import CoupledSystem
 from .bias_extension import BiasExtension, newton_options, tow_section
@@ -366,6 +367,7 @@ def run_study(
         "jamming": (jamming(hist["elongation"], hist["force"], hist["center_half_angle"])
                     if len(hist["elongation"]) >= 6 else None),
     }  # fmt: skip
+    release_run(run, comm=comm)
 
     # -- tongue and groove, checkerboard: the transition medium ----------------------------
     for key, spec in (("tongue_groove", sizes.tongue_groove), ("checkerboard", sizes.checkerboard)):
@@ -396,6 +398,7 @@ def run_study(
             "history": _history_arrays(res, spec.fiber_angle),
             "eps_xx": metrics,
         }  # fmt: skip
+        release_run(run, comm=comm)
     return out
 
 
