@@ -451,34 +451,24 @@ def _reference_message(e: ParameterError) -> str:
 _Level = Annotated[float, Field(strict=True, gt=0)]
 
 
-class LoadingConfig(_Model):
-    """Displacement-controlled loading, all in fractions of the specimen length L.
+class _LoadPath(_Model):
+    """What the two loadings share: a load parameter running to ``top`` (the subclass'
+    ``_top`` field), strictly increasing output levels up to it, and adaptive steps
+    ``0 < min_step <= initial_step <= max_step <= top``. Defaults the user did not set
+    follow the top: the default output levels above it are dropped, the default steps are
+    clamped to it. An error names the field the user set, of an out-of-order pair, with
+    its allowed range."""
 
-    The run goes to ``max_elongation`` (the thesis' checkerboard run stopped at 25 %), hits
-    every output level exactly, and adapts its step between ``min_step`` and ``max_step``
-    from ``initial_step``: 0 < min_step <= initial_step <= max_step <= max_elongation.
-    """
-
-    _section: ClassVar[str] = "loading"
-
-    max_elongation: float = _real(0.25, "fraction of the specimen length", gt=0, le=1)
-    output_levels: tuple[_Level, ...] = Field(
-        (0.10, 0.15, 0.20, 0.25, 0.30),
-        description="elongations where fields are written, fractions of the specimen length, "
-        "strictly increasing, <= max_elongation (by default the thesis' 10, 15, 20, 25 and "
-        "30 %, those up to max_elongation)",
-    )
-    initial_step: float = _real(0.005, "first load step, fraction of the specimen length", gt=0)
-    min_step: float = _real(
-        1e-4, "smallest load step before the run gives up, fraction of the specimen length", gt=0
-    )
-    max_step: float = _real(0.02, "largest load step, fraction of the specimen length", gt=0)
+    #: the field the load runs to, its upper bound (None: none), the unit a value is shown
+    #: with, and what the values are (for the messages)
+    _top: ClassVar[str]
+    _top_max: ClassVar[float | None]
+    _unit: ClassVar[str]
+    _what: ClassVar[str]
 
     @model_validator(mode="after")
-    def _ordered(self) -> LoadingConfig:
-        top = self.max_elongation
-        # Defaults the user did not set follow max_elongation: the default output levels
-        # above it are dropped, the default steps are clamped to it.
+    def _ordered(self):
+        top = getattr(self, self._top)
         given = self.model_fields_set
         if "output_levels" not in given:
             object.__setattr__(
@@ -494,48 +484,51 @@ class LoadingConfig(_Model):
             if not levels[i] > levels[i - 1]:
                 raise InputError(
                     f"output_levels[{i}]",
-                    f"{_show(levels[i])} must be > output_levels[{i - 1}] = "
-                    f"{_show(levels[i - 1])} (levels strictly increasing)",
+                    f"{self._v(levels[i])} must be > output_levels[{i - 1}] = "
+                    f"{self._v(levels[i - 1])} (levels strictly increasing)",
                 )
         if levels and levels[-1] > top:
             i = next(i for i, x in enumerate(levels) if x > top)
-            if self._blame("output_levels", "max_elongation") == "max_elongation":
+            if self._blame("output_levels", self._top) == self._top:
                 raise InputError(
-                    "max_elongation",
-                    f"{_show(top)} must be in [output_levels[-1] = {_show(levels[-1])}, 1] "
-                    "(fraction of the specimen length; lower loading.output_levels too)",
+                    self._top,
+                    f"{self._v(top)} must be {self._range(self._top)} ({self._what}; lower "
+                    "loading.output_levels too)",
                 )
             raise InputError(
                 f"output_levels[{i}]",
-                f"{_show(levels[i])} must be in (0, max_elongation = {_show(top)}] (fraction of "
-                "the specimen length; lower it or raise loading.max_elongation)",
+                f"{self._v(levels[i])} must be in (0, {self._top} = {self._v(top)}] "
+                f"({self._what}; lower it or raise loading.{self._top})",
             )
-        for first, second in (
-            ("max_step", "max_elongation"),
-            ("initial_step", "max_step"),
-            ("min_step", "initial_step"),
-        ):
+        order = ("min_step", "initial_step", "max_step", self._top)
+        for first, second in reversed(list(itertools.pairwise(order))):
             if not getattr(self, first) <= getattr(self, second):
                 name = self._blame(first, second)
                 raise InputError(
                     name,
-                    f"{_show(getattr(self, name))} must be {self._step_range(name)} "
-                    "(0 < min_step <= initial_step <= max_step <= max_elongation)",
+                    f"{self._v(getattr(self, name))} must be {self._range(name)} "
+                    f"(0 < min_step <= initial_step <= max_step <= {self._top})",
                 )
         return self
 
-    def _step_range(self, name: str) -> str:
-        i, m, M, top = (
-            _show(self.initial_step),
-            _show(self.min_step),
-            _show(self.max_step),
-            _show(self.max_elongation),
-        )
+    def _v(self, value: float) -> str:
+        return _show(value) + self._unit
+
+    def _range(self, name: str) -> str:
+        """The range ``name`` must lie in, given the other fields (for the messages)."""
+        if name == self._top:
+            lo = (
+                f"output_levels[-1] = {self._v(self.output_levels[-1])}"
+                if self.output_levels and self.output_levels[-1] > self.max_step
+                else f"max_step = {self._v(self.max_step)}"
+            )
+            return f"in [{lo}, {_show(self._top_max)}]" if self._top_max else f">= {lo}"
+        keys = ("initial_step", "min_step", "max_step", self._top)
+        i, m, M, top = (self._v(getattr(self, k)) for k in keys)
         return {
             "min_step": f"in (0, initial_step = {i}]",
             "initial_step": f"in [min_step = {m}, max_step = {M}]",
-            "max_step": f"in [initial_step = {i}, max_elongation = {top}]",
-            "max_elongation": f"in [max_step = {M}, 1]",
+            "max_step": f"in [initial_step = {i}, {self._top} = {top}]",
         }[name]
 
     def _blame(self, first: str, second: str) -> str:
@@ -545,8 +538,36 @@ class LoadingConfig(_Model):
         return second if second in given and first not in given else first
 
     def levels(self) -> list[float]:
-        """The sorted output levels, ``max_elongation`` included (fractions of L)."""
-        return sorted({*self.output_levels, self.max_elongation})
+        """The sorted output levels, the top included."""
+        return sorted({*self.output_levels, getattr(self, self._top)})
+
+
+class LoadingConfig(_LoadPath):
+    """Displacement-controlled loading, all in fractions of the specimen length L.
+
+    The run goes to ``max_elongation`` (the thesis' checkerboard run stopped at 25 %), hits
+    every output level exactly, and adapts its step between ``min_step`` and ``max_step``
+    from ``initial_step``: 0 < min_step <= initial_step <= max_step <= max_elongation.
+    """
+
+    _section: ClassVar[str] = "loading"
+    _top: ClassVar[str] = "max_elongation"
+    _top_max: ClassVar[float | None] = 1.0
+    _unit: ClassVar[str] = ""
+    _what: ClassVar[str] = "fraction of the specimen length"
+
+    max_elongation: float = _real(0.25, "fraction of the specimen length", gt=0, le=1)
+    output_levels: tuple[_Level, ...] = Field(
+        (0.10, 0.15, 0.20, 0.25, 0.30),
+        description="elongations where fields are written, fractions of the specimen length, "
+        "strictly increasing, <= max_elongation (by default the thesis' 10, 15, 20, 25 and "
+        "30 %, those up to max_elongation)",
+    )
+    initial_step: float = _real(0.005, "first load step, fraction of the specimen length", gt=0)
+    min_step: float = _real(
+        1e-4, "smallest load step before the run gives up, fraction of the specimen length", gt=0
+    )
+    max_step: float = _real(0.02, "largest load step, fraction of the specimen length", gt=0)
 
 
 PetscValue = str | int | float | bool
@@ -857,7 +878,7 @@ class ToolsConfig(_Model):
         return self
 
 
-class DrapeLoadingConfig(_Model):
+class DrapeLoadingConfig(_LoadPath):
     """Punch travel (in), from touching the flat blank to ``max_penetration``.
 
     Steps adapt between ``min_step`` and ``max_step`` from ``initial_step`` and hit every
@@ -867,6 +888,10 @@ class DrapeLoadingConfig(_Model):
     """
 
     _section: ClassVar[str] = "loading"
+    _top: ClassVar[str] = "max_penetration"
+    _top_max: ClassVar[float | None] = None
+    _unit: ClassVar[str] = " in"
+    _what: ClassVar[str] = "punch travel, in"
 
     max_penetration: float = _real(2.5, "punch travel into the blank, in", gt=0)
     output_levels: tuple[_Level, ...] = Field(
@@ -885,47 +910,6 @@ class DrapeLoadingConfig(_Model):
         "end the run (status limit) once the blank's edge is drawn into the holder "
         "opening (false: go on, the edge then hangs free inside the opening)",
     )
-
-    @model_validator(mode="after")
-    def _ordered(self) -> DrapeLoadingConfig:
-        top = self.max_penetration
-        given = self.model_fields_set
-        if "output_levels" not in given:
-            object.__setattr__(
-                self, "output_levels", tuple(x for x in self.output_levels if x <= top)
-            )
-        for name in ("max_step", "initial_step"):
-            if name not in given:
-                object.__setattr__(self, name, min(getattr(self, name), top))
-        if "min_step" not in given:
-            object.__setattr__(self, "min_step", min(self.min_step, self.initial_step))
-        levels = self.output_levels
-        for i in range(1, len(levels)):
-            if not levels[i] > levels[i - 1]:
-                raise InputError(
-                    f"output_levels[{i}]",
-                    f"{_show(levels[i])} must be > output_levels[{i - 1}] = "
-                    f"{_show(levels[i - 1])} in (levels strictly increasing)",
-                )
-        if levels and levels[-1] > top:
-            raise InputError(
-                f"output_levels[{len(levels) - 1}]",
-                f"{_show(levels[-1])} must be in (0, max_penetration = {_show(top)}] in",
-            )
-        order = ("min_step", "initial_step", "max_step", "max_penetration")
-        for first, second in itertools.pairwise(order):
-            if not getattr(self, first) <= getattr(self, second):
-                raise InputError(
-                    first,
-                    f"{_show(getattr(self, first))} must be <= {second} = "
-                    f"{_show(getattr(self, second))} in "
-                    "(0 < min_step <= initial_step <= max_step <= max_penetration)",
-                )
-        return self
-
-    def levels(self) -> list[float]:
-        """The sorted output levels, ``max_penetration`` included (in)."""
-        return sorted({*self.output_levels, self.max_penetration})
 
 
 class DrapeSolverConfig(SolverConfig):

@@ -20,6 +20,7 @@ from pydantic import ValidationError
 from dolfinx_preform.config import (
     CASES,
     BiasExtensionCase,
+    DrapeLoadingConfig,
     LoadingConfig,
     MediumConfig,
     MeshConfig,
@@ -609,15 +610,23 @@ def test_invalid_mesh_names_the_first_bad_field(nx, ny, cell, theta, broken, dat
     assert_one_error(ei, f"mesh.{first}")
 
 
-def _loading_oracle(d):
-    """The dotted field LoadingConfig must report for ``d`` (all keys given), or None."""
+#: the two loadings' validators are one (``config._LoadPath``): what each runs to, and
+#: that field's upper bound (None: none)
+LOADINGS = {
+    "bias": (LoadingConfig, "max_elongation", 1.0),
+    "drape": (DrapeLoadingConfig, "max_penetration", None),
+}
+
+
+def _loading_oracle(d, top_name="max_elongation", top_max=1.0):
+    """The dotted field a loading must report for ``d`` (all keys given), or None."""
 
     def real(v):
         return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
-    top = d["max_elongation"]
-    if not (real(top) and 0 < top <= 1):
-        return "loading.max_elongation"
+    top = d[top_name]
+    if not (real(top) and 0 < top and (top_max is None or top <= top_max)):
+        return f"loading.{top_name}"
     levels = d["output_levels"]
     for i, x in enumerate(levels):
         if not (real(x) and x > 0):
@@ -645,40 +654,73 @@ _maybe_real = st.one_of(
 )
 
 
+@pytest.mark.parametrize("kind", sorted(LOADINGS))
 @given(
+    top=_maybe_real,
     d=st.fixed_dictionaries(
         {
-            "max_elongation": _maybe_real,
             "output_levels": st.lists(st.one_of(st.floats(-0.1, 1.1), _maybe_real), max_size=5),
             "initial_step": _maybe_real,
             "min_step": _maybe_real,
             "max_step": _maybe_real,
         }
-    )
+    ),
 )
-def test_loading_validation_matches_the_rules(d):
-    expected = _loading_oracle(d)
+def test_loading_validation_matches_the_rules(kind, top, d):
+    model, top_name, top_max = LOADINGS[kind]
+    d = {top_name: top, **d}
+    expected = _loading_oracle(d, top_name, top_max)
     if expected is None:
-        lo = LoadingConfig(**d)
-        assert lo.levels()[-1] == lo.max_elongation
+        lo = model(**d)
+        assert lo.levels()[-1] == getattr(lo, top_name)
     else:
         with pytest.raises(InputError) as ei:
-            LoadingConfig(**d)
+            model(**d)
         assert_one_error(ei, expected)
 
 
+@pytest.mark.parametrize("kind", sorted(LOADINGS))
 @given(
     top=st.floats(1e-3, 1.0),
     levels=st.lists(st.floats(1e-4, 1.0), max_size=6),
     steps=st.lists(st.floats(1e-7, 1.0), min_size=3, max_size=3),
 )
-def test_valid_loading_never_raises(top, levels, steps):
+def test_valid_loading_never_raises(kind, top, levels, steps):
+    model, top_name, _ = LOADINGS[kind]
     levels = sorted({x for x in levels if x <= top})
     lo_step, mid, hi = sorted(min(s, top) for s in steps)
-    lo = LoadingConfig(
-        max_elongation=top, output_levels=levels, min_step=lo_step, initial_step=mid, max_step=hi
+    lo = model(
+        **{top_name: top},
+        output_levels=levels,
+        min_step=lo_step,
+        initial_step=mid,
+        max_step=hi,
     )
     assert lo.levels() == sorted({*levels, top})
+
+
+@pytest.mark.parametrize(
+    ("kind", "given", "field", "says"),
+    [
+        # the field the user set is named, of an out-of-order pair, with its whole range
+        ("drape", {"max_penetration": 0.05, "max_step": 0.1}, "max_step",
+         "0.1 in must be in [initial_step = 0.02 in, max_penetration = 0.05 in]"),
+        ("drape", {"max_step": 0.01}, "max_step",
+         "0.01 in must be in [initial_step = 0.02 in, max_penetration = 2.5 in]"),
+        ("drape", {"max_penetration": 0.2, "output_levels": [0.1, 0.5]}, "output_levels[1]",
+         "0.5 in must be in (0, max_penetration = 0.2 in]"),
+        ("drape", {"max_penetration": 0.01, "max_step": 0.005, "output_levels": [0.1]},
+         "output_levels[0]", "0.1 in must be in (0, max_penetration = 0.01 in]"),
+        ("bias", {"max_elongation": 0.05, "max_step": 0.1}, "max_step",
+         "0.1 must be in [initial_step = 0.005, max_elongation = 0.05]"),
+    ],
+)  # fmt: skip
+def test_a_loading_error_names_the_field_set_and_its_range(kind, given, field, says):
+    model, _, _ = LOADINGS[kind]
+    with pytest.raises(InputError) as ei:
+        model(**given)
+    assert ei.value.field == f"loading.{field}"
+    assert ei.value.message.startswith(says)
 
 
 def test_drape_defaults_are_the_thesis_hemisphere_case():
