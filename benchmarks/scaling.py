@@ -6,12 +6,14 @@ One configuration per invocation, run under the MPI launcher you want::
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/scaling.py --refine 4 --to 0.25
 
 ``--refine r`` gives the cell h/r (r = 1, 2, 4: 4608, 18432, 73728 shells and as many
-trusses). The run goes to ``--to`` (default 25 %) with ``model.formulation`` given by
-``--formulation`` (the thesis model stops at its convexity limit near 20 %; ``sliding``
-passes 25 %) and the linear solver ``--linear-solver`` (``mumps`` LU or ``iterative``: CG +
-block-Jacobi ICC(1), :data:`dolfinx_preform.solver.newton.LINEAR_SOLVERS`). A short JIT
-warm-up run on the same mesh size precedes the timed one (form compilation is cached
-on disk and is left out of the timings).
+trusses) and tows 0.21/r in wide (narrower than their spacing h√2/r; the records before
+session 21 kept 0.21 in, which overlap from h/2 on and which a case now rejects). The run
+goes to ``--to`` (default 25 %) with ``model.formulation`` given by ``--formulation``
+(the thesis model stops at its convexity limit near 20 %; ``sliding`` passes 25 %) and
+the linear solver ``--linear-solver`` (``mumps`` LU or ``iterative``: CG + block-Jacobi
+ICC(1), :data:`dolfinx_preform.solver.newton.LINEAR_SOLVERS`). A short JIT warm-up run on
+the same mesh size precedes the timed one (form compilation is cached on disk and is
+left out of the timings).
 
 Measured per configuration: wall time (set-up and load loop), steps, Newton
 iterations, time per iteration (split into residual assembly, Jacobian assembly and the
@@ -71,12 +73,15 @@ def run_one(args) -> dict:
     from mpi4py import MPI
 
     from dolfinx_preform.cases.bias_extension import BiasExtension
-    from dolfinx_preform.config import load_case
+    from dolfinx_preform.config import TowConfig, load_case
 
     comm = MPI.COMM_WORLD
     cell = THESIS_CELL / args.refine
     base = [
         f"mesh.cell={cell!r}",
+        # the tows narrowed with the cell: 0.21 in ones overlap at h/2 (spacing 0.118 in),
+        # which the case rejects since session 21 (the records before it kept 0.21 in)
+        f"tows.width={TowConfig().width / args.refine!r}",
         f"model.formulation={args.formulation}",
         f"solver.linear_solver={args.linear_solver}",
         f"solver.stage_passes={args.stage_passes}",

@@ -111,7 +111,7 @@ def main(argv=None) -> int:
     from petsc4py import PETSc
 
     from dolfinx_preform.cases.bias_extension import BiasExtension
-    from dolfinx_preform.config import load_case
+    from dolfinx_preform.config import TowConfig, load_case
     from dolfinx_preform.solver.newton import DEFAULT_OPTIONS, LINEAR_SOLVERS
 
     comm = MPI.COMM_WORLD
@@ -120,6 +120,9 @@ def main(argv=None) -> int:
         "bias-extension",
         overrides=[
             f"mesh.cell={THESIS_CELL / args.refine!r}",
+            # the tows narrowed with the cell (0.21 in ones overlap from h/2 on, which the
+            # case rejects since session 21; the records before it kept 0.21 in)
+            f"tows.width={TowConfig().width / args.refine!r}",
             "model.formulation=sliding",
             f"loading.max_elongation={args.to!r}",
             "output.fields=false",

@@ -321,6 +321,46 @@ class TowConfig(_Model):
         return self.width * self.thickness
 
 
+def _check_tows_fit(mesh: MeshConfig, tows: TowConfig) -> None:
+    """A tow no wider than the perpendicular spacing of parallel tows, 2 · cell ·
+    sin(fiber_angle) (:attr:`~.geometry.CheckerboardSpec.tow_spacing`; 0.236 in on the
+    thesis mesh against its 0.21 in tows): a wider one would overlap its neighbours. The
+    error names the field changed from its default (a case file may give them all):
+    ``tows.width``, else ``mesh.cell`` or ``mesh.fiber_angle``, with the range that
+    fits."""
+    spec = mesh.spec()
+    spacing, w = spec.tow_spacing, tows.width
+    if w <= spacing * (1 + 1e-12):
+        return
+    what = f"the tow spacing 2 · mesh.cell · sin(mesh.fiber_angle) = {spacing:.4g} in"
+
+    def changed(model, name):
+        return getattr(model, name) != type(model).model_fields[name].default
+
+    set_mesh = {n for n in ("cell", "fiber_angle") if changed(mesh, n)}
+    if changed(tows, "width") or not set_mesh:
+        raise InputError(
+            "tows.width",
+            f"{_show(w)} in is wider than {what}: must be in (0, {spacing:.4g}] in (a wider "
+            "tow would overlap its neighbours)",
+        )
+    sin = math.sin(math.radians(mesh.fiber_angle))
+    if "cell" in set_mesh or w / (2 * spec.hx) >= 1:
+        raise InputError(
+            "mesh.cell",
+            f"{_show(mesh.cell)} in makes {what}, narrower than the tows (tows.width = "
+            f"{_show(w)} in): must be >= tows.width / (2 sin(fiber_angle)) = "
+            f"{w / (2 * sin):.4g} in (and divide the length), or narrow tows.width",
+        )
+    least = math.degrees(math.asin(w / (2 * spec.hx)))
+    raise InputError(
+        "mesh.fiber_angle",
+        f"{_show(mesh.fiber_angle)} makes {what}, narrower than the tows (tows.width = "
+        f"{_show(w)} in): must be in [asin(tows.width / (2 · cell)) = {least:.4g}, 90) deg, "
+        "or narrow tows.width",
+    )
+
+
 _MEDIUM_NAMES = ("E1", "E2", "E3", "nu1", "nu2", "nu3", "G", "capa", "thickness")
 
 
@@ -778,6 +818,7 @@ class BiasExtensionCase(_Model):
     @model_validator(mode="after")
     def _thresholds(self) -> BiasExtensionCase:
         self.medium_parameters()  # angles against θ0 = mesh.fiber_angle
+        _check_tows_fit(self.mesh, self.tows)
         return self
 
     def medium_parameters(self) -> TransitionMediumParameters:
@@ -1056,6 +1097,7 @@ class DrapeCase(_Model):
     @model_validator(mode="after")
     def _fits(self) -> DrapeCase:
         self.medium_parameters()
+        _check_tows_fit(self.mesh, self.tows)
         p = self.tools.holder_pressure
         k = self.contact_penalty()
         if p > 0 and not p / k < 0.5 * self.tows.thickness:

@@ -58,6 +58,10 @@ RUN_SET = [
     # a cell that does not divide the specimen (length, then width for 30°)
     (["--set", "mesh.cell=0.3"], "mesh.cell"),
     (["--set", "mesh.fiber_angle=30"], "mesh.cell"),
+    # a tow wider than its spacing (2 · cell · sin(fiber_angle) = 0.236 in at cell 1/6):
+    # the field the user set is named
+    (["--set", "tows.width=0.3"], "tows.width"),
+    (["--set", "mesh.cell=1/8"], "mesh.cell"),  # spacing 0.177 in < 0.21 in
     # fiber angles out of range
     (["--set", "mesh.fiber_angle=90"], "mesh.fiber_angle"),
     (["--set", "mesh.fiber_angle=-5"], "mesh.fiber_angle"),
@@ -147,6 +151,22 @@ def _run_bad(argv, field, out: Path, capsys, comm, before=None):
 def test_run_with_a_bad_setting(args, field, shared_tmp, capsys, comm):
     out = shared_tmp / "out"
     _run_bad(["run", "bias-extension", "--out", str(out), *args], field, out, capsys, comm)
+
+
+# (arguments after "run drape --out DIR", the field the line must name)
+DRAPE_SET = [
+    (["--set", "tows.width=0.3"], "tows.width"),  # wider than its spacing, 0.236 in
+    (["--set", "mesh.cell=1/8"], "mesh.cell"),  # spacing 0.177 in, narrower than the tows
+    (["--set", "loading.max_step=0.01"], "loading.max_step"),  # < initial_step 0.02 in
+    (["--set", "loading.output_levels=[3.0]"], "loading.output_levels[0]"),  # > 2.5 in
+    (["--set", "loading.max_penetration=0"], "loading.max_penetration"),
+]
+
+
+@pytest.mark.parametrize(("args", "field"), DRAPE_SET, ids=[f for _, f in DRAPE_SET])
+def test_drape_with_a_bad_setting(args, field, shared_tmp, capsys, comm):
+    out = shared_tmp / "out"
+    _run_bad(["run", "drape", "--out", str(out), *args], field, out, capsys, comm)
 
 
 @pytest.mark.parametrize(

@@ -519,6 +519,8 @@ def cases(draw):
         },
         "tows": {
             "E": draw(st.floats(1.0, 1e9)),
+            # no wider than the tow spacing 2 · cell · sin(theta) (config._check_tows_fit)
+            "width": draw(st.floats(0.01, 1.0)) * 2 * cell * math.sin(math.radians(theta)),
             "section": draw(st.sampled_from(["ellipse", "rectangle"])),
         },
         "medium": medium,
@@ -763,3 +765,42 @@ def test_bad_drape_inputs_name_the_field(key, value, field):
     with pytest.raises(InputError) as e:
         load_case("drape", overrides=[f"{key}={value}"])
     assert e.value.field == field, str(e.value)
+
+
+@pytest.mark.parametrize(
+    ("name", "data", "field", "says"),
+    [
+        # the tow spacing is 2 · cell · sin(fiber_angle): 0.2357 in at cell 1/6 and 45°
+        ("bias-extension", {"tows": {"width": 0.3}}, "tows.width", "must be in (0, 0.2357] in"),
+        ("drape", {"tows": {"width": 0.24}}, "tows.width", "must be in (0, 0.2357] in"),
+        ("drape", {"mesh": {"cell": 0.125}}, "mesh.cell", "must be >= tows.width / (2 sin"),
+        # 20°: the spacing 2 · 0.25 · sin 20° = 0.171 in; 0.21 in needs asin(0.42) = 24.83°
+        (
+            "bias-extension",
+            {"mesh": {"length": 2.0, "width": 8 * 0.25 * math.tan(math.radians(20.0)),
+                      "cell": 0.25, "fiber_angle": 20.0}},
+            "mesh.cell",  # the cell was changed too: it is named first
+            "must be >= tows.width / (2 sin(fiber_angle)) = 0.307 in",
+        ),
+        (
+            "bias-extension",
+            {"mesh": {"length": 16.0, "width": 48 / 6 * math.tan(math.radians(20.0)),
+                      "fiber_angle": 20.0}},
+            "mesh.fiber_angle",
+            "must be in [asin(tows.width / (2 · cell)) = 39.05, 90) deg",
+        ),
+    ],
+)  # fmt: skip
+def test_a_tow_wider_than_its_spacing_names_the_field_changed(name, data, field, says):
+    with pytest.raises(InputError) as ei:
+        CASES[name].model_validate(data)
+    assert_one_error(ei, field)
+    assert says in ei.value.message
+
+
+def test_tows_as_wide_as_their_spacing_fit():
+    spacing = 2 * 0.25 * math.sin(math.radians(45.0))
+    case = CASES["bias-extension"].model_validate(
+        {"mesh": {"cell": 0.25}, "tows": {"width": spacing}}
+    )
+    assert case.tows.width == spacing
