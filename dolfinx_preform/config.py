@@ -321,6 +321,18 @@ class TowConfig(_Model):
         return self.width * self.thickness
 
 
+def _bound(x: float, up: bool) -> str:
+    """``x`` to 4 significant digits, rounded towards the allowed side (up for a lower
+    bound, down for an upper one), so that the bound an error prints is itself allowed."""
+    if x == 0 or not math.isfinite(x):
+        return f"{x:g}"
+    q = 10.0 ** (math.floor(math.log10(abs(x))) - 3)
+    n = math.ceil(x / q - 1e-9) if up else math.floor(x / q + 1e-9)
+    while (float(f"{n * q:.4g}") < x) if up else (float(f"{n * q:.4g}") > x):
+        n += 1 if up else -1
+    return f"{n * q:.4g}"
+
+
 def _check_tows_fit(mesh: MeshConfig, tows: TowConfig) -> None:
     """A tow no wider than the perpendicular spacing of parallel tows, 2 · cell ·
     sin(fiber_angle) (:attr:`~.geometry.CheckerboardSpec.tow_spacing`; 0.236 in on the
@@ -341,8 +353,8 @@ def _check_tows_fit(mesh: MeshConfig, tows: TowConfig) -> None:
     if changed(tows, "width") or not set_mesh:
         raise InputError(
             "tows.width",
-            f"{_show(w)} in is wider than {what}: must be in (0, {spacing:.4g}] in (a wider "
-            "tow would overlap its neighbours)",
+            f"{_show(w)} in is wider than {what}: must be in (0, {_bound(spacing, False)}] in "
+            "(a wider tow would overlap its neighbours)",
         )
     sin = math.sin(math.radians(mesh.fiber_angle))
     if "cell" in set_mesh or w / (2 * spec.hx) >= 1:
@@ -350,14 +362,14 @@ def _check_tows_fit(mesh: MeshConfig, tows: TowConfig) -> None:
             "mesh.cell",
             f"{_show(mesh.cell)} in makes {what}, narrower than the tows (tows.width = "
             f"{_show(w)} in): must be >= tows.width / (2 sin(fiber_angle)) = "
-            f"{w / (2 * sin):.4g} in (and divide the length), or narrow tows.width",
+            f"{_bound(w / (2 * sin), True)} in (and divide the length), or narrow tows.width",
         )
     least = math.degrees(math.asin(w / (2 * spec.hx)))
     raise InputError(
         "mesh.fiber_angle",
-        f"{_show(mesh.fiber_angle)} makes {what}, narrower than the tows (tows.width = "
-        f"{_show(w)} in): must be in [asin(tows.width / (2 · cell)) = {least:.4g}, 90) deg, "
-        "or narrow tows.width",
+        f"{_show(mesh.fiber_angle)} deg makes {what}, narrower than the tows (tows.width = "
+        f"{_show(w)} in): must be in [asin(tows.width / (2 · cell)) = {_bound(least, True)}, "
+        "90) deg (and cell · tan(fiber_angle) divide the width), or narrow tows.width",
     )
 
 
@@ -499,10 +511,9 @@ class _LoadPath(_Model):
     clamped to it. An error names the field the user set, of an out-of-order pair, with
     its allowed range."""
 
-    #: the field the load runs to, its upper bound (None: none), the unit a value is shown
-    #: with, and what the values are (for the messages)
+    #: the field the load runs to, the unit a value is shown with, and what the values
+    #: are (for the messages)
     _top: ClassVar[str]
-    _top_max: ClassVar[float | None]
     _unit: ClassVar[str]
     _what: ClassVar[str]
 
@@ -527,14 +538,10 @@ class _LoadPath(_Model):
                     f"{self._v(levels[i])} must be > output_levels[{i - 1}] = "
                     f"{self._v(levels[i - 1])} (levels strictly increasing)",
                 )
+        # (levels or a max_step the user did not give are within the top already, so a
+        # level or max_step above it is always the one to name)
         if levels and levels[-1] > top:
             i = next(i for i, x in enumerate(levels) if x > top)
-            if self._blame("output_levels", self._top) == self._top:
-                raise InputError(
-                    self._top,
-                    f"{self._v(top)} must be {self._range(self._top)} ({self._what}; lower "
-                    "loading.output_levels too)",
-                )
             raise InputError(
                 f"output_levels[{i}]",
                 f"{self._v(levels[i])} must be in (0, {self._top} = {self._v(top)}] "
@@ -555,14 +562,7 @@ class _LoadPath(_Model):
         return _show(value) + self._unit
 
     def _range(self, name: str) -> str:
-        """The range ``name`` must lie in, given the other fields (for the messages)."""
-        if name == self._top:
-            lo = (
-                f"output_levels[-1] = {self._v(self.output_levels[-1])}"
-                if self.output_levels and self.output_levels[-1] > self.max_step
-                else f"max_step = {self._v(self.max_step)}"
-            )
-            return f"in [{lo}, {_show(self._top_max)}]" if self._top_max else f">= {lo}"
+        """The range step ``name`` must lie in, given the other fields (for the messages)."""
         keys = ("initial_step", "min_step", "max_step", self._top)
         i, m, M, top = (self._v(getattr(self, k)) for k in keys)
         return {
@@ -592,7 +592,6 @@ class LoadingConfig(_LoadPath):
 
     _section: ClassVar[str] = "loading"
     _top: ClassVar[str] = "max_elongation"
-    _top_max: ClassVar[float | None] = 1.0
     _unit: ClassVar[str] = ""
     _what: ClassVar[str] = "fraction of the specimen length"
 
@@ -930,7 +929,6 @@ class DrapeLoadingConfig(_LoadPath):
 
     _section: ClassVar[str] = "loading"
     _top: ClassVar[str] = "max_penetration"
-    _top_max: ClassVar[float | None] = None
     _unit: ClassVar[str] = " in"
     _what: ClassVar[str] = "punch travel, in"
 

@@ -688,6 +688,7 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
         HISTORY_FILE,
         SUMMARY_FILE,
         HistoryWriter,
+        _on_rank0,
         discard_if_empty,
         prepare_run_directory,
         write_json_atomic,
@@ -772,10 +773,8 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
         explicit=xrun.summary(outcome),
     )
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
-    if comm.rank == 0:
-        write_levels(Path(run_dir) / LEVELS_FILE, frames)
-    if out_cfg.plots and comm.rank == 0 and outcome.history:
-        _plots(run, outcome, frames, Path(run_dir))
-    comm.barrier()
+    _on_rank0(comm, lambda: write_levels(Path(run_dir) / LEVELS_FILE, frames))
+    if out_cfg.plots and outcome.history:  # on rank 0; a failure raises on every rank
+        _on_rank0(comm, lambda: _plots(run, outcome, frames, Path(run_dir)))
     release_run(xrun, run, comm=comm)
     return outcome, run_dir

@@ -30,6 +30,7 @@ from ..results import (
     HISTORY_FILE,
     SUMMARY_FILE,
     HistoryWriter,
+    _on_rank0,
     discard_if_empty,
     prepare_run_directory,
     write_json_atomic,
@@ -144,11 +145,9 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
         restarted_from_step=resume.step if resume is not None else None,
     )
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
-    if comm.rank == 0:
-        write_levels(Path(run_dir) / LEVELS_FILE, frames)
-    if out_cfg.plots and comm.rank == 0 and outcome.history:
-        _plots(run, outcome, frames, Path(run_dir))
-    comm.barrier()  # every rank returns once the pictures are on disk
+    _on_rank0(comm, lambda: write_levels(Path(run_dir) / LEVELS_FILE, frames))
+    if out_cfg.plots and outcome.history:  # on rank 0; a failure raises on every rank
+        _on_rank0(comm, lambda: _plots(run, outcome, frames, Path(run_dir)))
     release_run(run, comm=comm)
     return outcome, run_dir
 

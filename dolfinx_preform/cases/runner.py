@@ -29,6 +29,7 @@ from ..results import (
     HISTORY_FILE,
     SUMMARY_FILE,
     HistoryWriter,
+    _on_rank0,
     discard_if_empty,
     prepare_run_directory,
     write_json_atomic,
@@ -253,8 +254,8 @@ def run_case(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=N
     if explicit is not None:
         summary["explicit"] = explicit.summary()
     write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
-    if out_cfg.plots and comm.rank == 0 and outcome.history:
-        _plots(run, outcome, frames, Path(run_dir))
+    if out_cfg.plots and outcome.history:  # on rank 0; a failure raises on every rank
+        _on_rank0(comm, lambda: _plots(run, outcome, frames, Path(run_dir)))
     release_run(run, explicit, comm=comm)  # a study's runs leave no PETSc objects behind
     return outcome, run_dir
 

@@ -5,9 +5,10 @@ petsc4py destroys a dropped PETSc object on one rank at once, but a parallel one
 on that communicator, which nothing calls. A parked vector of a DOLFINx function also keeps
 that function's index map and mesh, and so their MPI communicators, alive. Measured at
 two ranks (MPICH's 2048 communicators a process): each bias run of a study in one process
-(cell 1/2 in, to 5 %) left 6 communicators taken, so a study or a calibration of about
-340 such runs would stop with "Too many communicators"; with :func:`release_run` at the
-end of each run none is left (``tests/integration/test_release.py``).
+(cell 1/2 in, to 5 %) left 6 communicators taken and each drape (cell 1/2 in, to 0.3 in)
+4, so a study or a calibration of about 340 such runs would stop with "Too many
+communicators"; with :func:`release_run` at the end of each run none is left
+(``tests/unit/test_lifetime.py``, at two ranks; on one rank there is nothing to leak).
 
 :func:`release_run` takes the run's objects (the case run, and an explicit integrator
 next to it), and:
@@ -19,9 +20,11 @@ next to it), and:
 3. empties the garbage of their communicators (the run's temporaries parked there);
 4. destroys them.
 
-The collective steps go in the order of PETSc's object ids, which the ranks assign in the
-same sequence for objects created collectively; the ranks first check they found the same
-ids, and on a mismatch leave the objects to the garbage collector (a leak, never a hang).
+The collective steps go in the order of PETSc's object ids: each rank counts its own
+(objects on one rank included, so the numbers may differ between ranks), but the
+objects created collectively keep the same order on every rank. The ranks first check
+that they found the same objects in that order (type and global size of each), and on
+a mismatch leave them to the garbage collector with a warning (a leak, never a hang).
 After it the run's PETSc objects are gone: read its results first. Collective.
 """
 
@@ -72,6 +75,14 @@ def reachable_petsc_objects(*roots) -> list[PETSc.Object]:
     return sorted(found.values(), key=lambda o: o.getId())
 
 
+def _signature(o: PETSc.Object) -> tuple:
+    """What every rank finds the same for a collectively created object: its type and,
+    for a vector or a matrix, its global size."""
+    if isinstance(o, PETSc.Vec | PETSc.Mat):
+        return (type(o).__name__, o.getSize())
+    return (type(o).__name__,)
+
+
 def release_run(*roots, comm: MPI.Comm) -> int:
     """Destroy what the finished run ``roots`` hold of PETSc (see the module's docstring).
     Returns the number of parallel objects destroyed (0 on one rank, where petsc4py
@@ -84,11 +95,12 @@ def release_run(*roots, comm: MPI.Comm) -> int:
         return 0
     gc.collect()  # the run's reference cycles: their PETSc objects parked now, cleaned below
     objects = reachable_petsc_objects(*roots)
-    ids = [o.getId() for o in objects]
-    if any(other != ids for other in comm.allgather(ids)):
+    mine = [_signature(o) for o in objects]
+    if any(other != mine for other in comm.allgather(mine)):
         log.warning(
             "the ranks hold different PETSc objects at the end of the run: left to the "
-            "garbage collector"
+            "garbage collector (a study of many runs in one process may run out of MPI "
+            "communicators)"
         )
         return 0
     comms: list[PETSc.Comm] = []

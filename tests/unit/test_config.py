@@ -787,7 +787,7 @@ def test_bad_drape_inputs_name_the_field(key, value, field):
             {"mesh": {"length": 16.0, "width": 48 / 6 * math.tan(math.radians(20.0)),
                       "fiber_angle": 20.0}},
             "mesh.fiber_angle",
-            "must be in [asin(tows.width / (2 · cell)) = 39.05, 90) deg",
+            "must be in [asin(tows.width / (2 · cell)) = 39.06, 90) deg",
         ),
     ],
 )  # fmt: skip
@@ -804,3 +804,21 @@ def test_tows_as_wide_as_their_spacing_fit():
         {"mesh": {"cell": 0.25}, "tows": {"width": spacing}}
     )
     assert case.tows.width == spacing
+
+
+@given(x=st.floats(1e-9, 1e9), up=st.booleans())
+def test_a_printed_bound_is_itself_allowed(x, up):
+    """The range an error prints is rounded towards its allowed side (config._bound): a
+    lower bound up, an upper bound down, to 4 significant digits."""
+    from dolfinx_preform.config import _bound
+
+    b = float(_bound(x, up))
+    assert (b >= x) if up else (b <= x)
+    assert abs(b - x) <= 1.001e-3 * x
+
+
+def test_the_widest_tow_an_error_prints_fits():
+    with pytest.raises(InputError) as ei:
+        CASES["drape"].model_validate({"tows": {"width": 0.3}})
+    widest = float(ei.value.message.split("must be in (0, ")[1].split("]")[0])
+    assert CASES["drape"].model_validate({"tows": {"width": widest}}).tows.width == widest

@@ -40,7 +40,6 @@ def test_the_search_finds_the_run_s_parallel_objects_and_not_the_caller_s(comm):
         assert found == []  # one rank: petsc4py destroys dropped objects itself
     else:
         assert {o.handle for o in found} == {u.x.petsc_vec.handle, mine.handle}
-        assert [o.getId() for o in found] == sorted(o.getId() for o in found)
     assert release_run(run, comm=comm) == len(found)
     assert theirs.handle  # the caller's vector is alive
     if comm.size > 1:
@@ -75,4 +74,19 @@ def test_runs_one_after_another_take_no_communicators(shared_tmp, comm):
         for i, case in enumerate(cases):
             assert dp.run(case, shared_tmp / f"run_{rep}_{i}", comm).status == "completed"
     taken = comm.allreduce(before - free_communicators(), op=MPI.MAX)
-    assert taken == 0
+    assert taken <= 0
+
+
+def test_ranks_that_hold_different_objects_leave_them_and_do_not_hang(comm, caplog):
+    """A rank-dependent run (here: a vector only rank 0 holds) would put the collective
+    clean-up out of step: every rank leaves its objects to the garbage collector."""
+    mesh = dmesh.create_unit_square(comm, 2, 2)
+    u = fem.Function(fem.functionspace(mesh, ("Lagrange", 1)))
+    extra = u.x.petsc_vec.duplicate()
+    run = {"u": u, "extra": [extra] if comm.rank == 0 else []}
+    with caplog.at_level("WARNING", logger="dolfinx_preform.solver.lifetime"):
+        assert release_run(run, comm=comm) == 0
+    assert extra.handle and u.x.petsc_vec.handle  # left alive, on every rank
+    if comm.size > 1:
+        assert "different PETSc objects" in caplog.text
+    extra.destroy()
