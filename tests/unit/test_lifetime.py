@@ -90,3 +90,19 @@ def test_ranks_that_hold_different_objects_leave_them_and_do_not_hang(comm, capl
     if comm.size > 1:
         assert "different PETSc objects" in caplog.text
     extra.destroy()
+
+
+def test_a_picture_that_fails_on_rank_0_fails_the_run_on_every_rank(shared_tmp, comm, monkeypatch):
+    """The pictures are drawn on rank 0 only, before the collective release: a failure
+    there must reach every rank (else the others would wait in the release for ever)."""
+    import pytest
+
+    import dolfinx_preform.cases.drape_runner as drape_runner
+
+    def broken(*_args):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(drape_runner, "_plots", broken)
+    case = dp.build_case("drape", {"mesh.cell": "1/2", "loading.max_penetration": 0.06})
+    with pytest.raises(OSError, match="disk full"):
+        dp.run(case, shared_tmp / "broken", comm)
