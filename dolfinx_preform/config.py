@@ -573,9 +573,11 @@ class _LoadPath(_Model):
 
     def _blame(self, first: str, second: str) -> str:
         """The field of an out-of-order pair to report: ``second`` if the user set only
-        that one, else ``first``."""
+        that one, else ``first``; never the top (a step the user did not give is clamped
+        to it, so a step above the top is always the one to name)."""
         given = self.model_fields_set
-        return second if second in given and first not in given else first
+        only_second = second in given and first not in given
+        return second if only_second and second != self._top else first
 
     def levels(self) -> list[float]:
         """The sorted output levels, the top included."""
