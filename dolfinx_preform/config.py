@@ -25,6 +25,7 @@ Resolution order of :func:`load_case`: the model defaults, then the TOML file, t
 
 from __future__ import annotations
 
+import contextvars
 import itertools
 import math
 import os
@@ -333,13 +334,30 @@ def _bound(x: float, up: bool) -> str:
     return f"{n * q:.4g}"
 
 
-def _check_tows_fit(mesh: MeshConfig, tows: TowConfig) -> None:
+#: The keys a tow that does not fit its spacing may be blamed on (:func:`_check_tows_fit`).
+TOW_FIT_KEYS = ("tows.width", "mesh.cell", "mesh.fiber_angle")
+
+
+#: The keys of :data:`TOW_FIT_KEYS` the sources of the case being validated changed, in
+#: order (:func:`load_case`); None for a model built directly. A context variable, not
+#: pydantic's validation context: the models' own ``__init__`` (which turns pydantic's
+#: errors into one InputError) makes pydantic validate through it, and drop that context.
+_GIVEN: contextvars.ContextVar[tuple[str, ...] | None] = contextvars.ContextVar(
+    "given", default=None
+)
+
+
+def _check_tows_fit(mesh: MeshConfig, tows: TowConfig, given: Sequence[str] | None = None) -> None:
     """A tow no wider than the perpendicular spacing of parallel tows, 2 · cell ·
     sin(fiber_angle) (:attr:`~.geometry.CheckerboardSpec.tow_spacing`; 0.236 in on the
     thesis mesh against its 0.21 in tows): a wider one would overlap its neighbours. The
-    error names the field changed from its default (a case file may give them all):
-    ``tows.width``, else ``mesh.cell`` or ``mesh.fiber_angle``, with the range that
-    fits."""
+    error names one of ``tows.width``, ``mesh.cell`` and ``mesh.fiber_angle`` with the
+    range that fits (the cell when no angle fits the tows).
+
+    ``given``: the dotted keys in the order a case's sources changed them (defaults,
+    case files, ``--set``; :func:`load_case` tracks :data:`TOW_FIT_KEYS`, see
+    :data:`_GIVEN`): the one changed last is named. Without it (a model built
+    directly) the field that differs from its schema default is."""
     spec = mesh.spec()
     spacing, w = spec.tow_spacing, tows.width
     if w <= spacing * (1 + 1e-12):
@@ -349,8 +367,14 @@ def _check_tows_fit(mesh: MeshConfig, tows: TowConfig) -> None:
     def changed(model, name):
         return getattr(model, name) != type(model).model_fields[name].default
 
-    set_mesh = {n for n in ("cell", "fiber_angle") if changed(mesh, n)}
-    if changed(tows, "width") or not set_mesh:
+    last = next((k for k in reversed(given or ()) if k in TOW_FIT_KEYS), None)
+    if last is not None:
+        set_mesh = {last.split(".")[1]} - {"width"}
+    else:
+        set_mesh = {n for n in ("cell", "fiber_angle") if changed(mesh, n)}
+        if changed(tows, "width"):
+            set_mesh = set()
+    if not set_mesh:
         raise InputError(
             "tows.width",
             f"{_show(w)} in is wider than {what}: must be in (0, {_bound(spacing, False)}] in "
@@ -819,7 +843,7 @@ class BiasExtensionCase(_Model):
     @model_validator(mode="after")
     def _thresholds(self) -> BiasExtensionCase:
         self.medium_parameters()  # angles against θ0 = mesh.fiber_angle
-        _check_tows_fit(self.mesh, self.tows)
+        _check_tows_fit(self.mesh, self.tows, _GIVEN.get())
         return self
 
     def medium_parameters(self) -> TransitionMediumParameters:
@@ -1097,7 +1121,7 @@ class DrapeCase(_Model):
     @model_validator(mode="after")
     def _fits(self) -> DrapeCase:
         self.medium_parameters()
-        _check_tows_fit(self.mesh, self.tows)
+        _check_tows_fit(self.mesh, self.tows, _GIVEN.get())
         p = self.tools.holder_pressure
         k = self.contact_penalty()
         if p > 0 and not p / k < 0.5 * self.tows.thickness:
@@ -1317,17 +1341,67 @@ def load_case(
     cls = _case_class(case)
     data: dict[str, Any] = {}
     files = [config] if isinstance(config, str | os.PathLike) else list(config or [])
+    track = _Changes(cls, TOW_FIT_KEYS)
     for path in files:
         content = read_toml(path)
         if "case" in content:
             _check_case_name(case, content["case"], os.fspath(path))
         _merge(data, content)
+        track.note(data)
     for item in overrides:
         keys, value = parse_set(item)
         if keys == ["case"]:
             _check_case_name(case, value, f"--set {item}")
         _apply(cls, data, keys, value)
-    return cls.model_validate(data)
+        track.note(data)
+    token = _GIVEN.set(tuple(track.order))
+    try:
+        return cls.model_validate(data)
+    finally:
+        _GIVEN.reset(token)
+
+
+class _Changes:
+    """Which of ``keys`` (dotted) the sources of a case changed, in order: a source
+    that gives a key the value it already had (a shipped case file writing out the
+    defaults) does not count. Values that are not plain numbers are compared as they
+    are; the schema refuses a bad one afterwards."""
+
+    def __init__(self, cls: type[BaseModel], keys: Sequence[str]):
+        self.keys = tuple(keys)
+        self.value = {k: _schema_default(cls, k.split(".")) for k in self.keys}
+        self.order: list[str] = []
+
+    def note(self, data: Mapping) -> None:
+        for key in self.keys:
+            node: Any = data
+            for part in key.split("."):
+                node = node.get(part, _MISSING) if isinstance(node, Mapping) else _MISSING
+            if node is _MISSING or _same(node, self.value[key]):
+                continue
+            self.value[key] = node
+            if key in self.order:
+                self.order.remove(key)
+            self.order.append(key)
+
+
+_MISSING = object()
+
+
+def _same(a: object, b: object) -> bool:
+    try:
+        return bool(a == b)
+    except Exception:  # pragma: no cover - an exotic value: counted as a change
+        return False
+
+
+def _schema_default(cls: type[BaseModel], keys: Sequence[str]) -> object:
+    """The schema default of the dotted field ``keys`` of ``cls``."""
+    node: Any = cls
+    for key in keys:
+        info = (node if isinstance(node, type) else type(node)).model_fields[key]
+        node = info.default_factory() if info.default_factory is not None else info.default
+    return node
 
 
 def _plain(model: BaseModel, keep_none: bool) -> dict[str, Any]:

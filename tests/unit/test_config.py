@@ -822,3 +822,39 @@ def test_the_widest_tow_an_error_prints_fits():
         CASES["drape"].model_validate({"tows": {"width": 0.3}})
     widest = float(ei.value.message.split("must be in (0, ")[1].split("]")[0])
     assert CASES["drape"].model_validate({"tows": {"width": widest}}).tows.width == widest
+
+
+@pytest.mark.parametrize(
+    ("file_keys", "sets", "field"),
+    [
+        # the user's case file narrows the tows, the command line then shrinks the cell:
+        # the cell was changed last (before, the width was named: it differs from its
+        # default, and the validator could not tell the file from the command line)
+        ({"tows": {"width": 0.1}}, ["mesh.cell=1/16"], "mesh.cell"),
+        ({"mesh": {"cell": 0.125}}, [], "mesh.cell"),
+        ({"mesh": {"cell": 0.125}}, ["tows.width=0.2"], "tows.width"),
+        # in the order given on the command line
+        ({}, ["tows.width=0.3", "mesh.cell=1/8"], "mesh.cell"),
+        ({}, ["mesh.cell=1/8", "tows.width=0.3"], "tows.width"),
+        # a key set to the value it already had is no change (the shipped case files
+        # write out every default)
+        ({"tows": {"width": 0.21}}, ["mesh.cell=1/8"], "mesh.cell"),
+        ({}, ["mesh.cell=1/8", "tows.width=0.21"], "mesh.cell"),
+    ],
+)
+@pytest.mark.parametrize("name", ["bias-extension", "drape"])
+def test_a_tow_that_does_not_fit_names_the_key_changed_last(tmp_path, name, file_keys, sets, field):
+    from dolfinx_preform.cases.registry import resolve_case
+
+    path = tmp_path / "case.toml"
+    lines = [f'case = "{name}"']
+    for table, values in file_keys.items():
+        lines += [f"[{table}]", *(f"{k} = {v!r}" for k, v in values.items())]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError) as ei:
+        resolve_case(name, config=path, overrides=sets)
+    assert_one_error(ei, field)
+    if field == "tows.width":  # the widest tow it prints fits (a cell must also divide)
+        widest = ei.value.message.split("must be in (0, ")[1].split("]")[0]
+        case = resolve_case(name, config=path, overrides=[*sets, f"tows.width={widest}"])
+        assert case.tows.width == float(widest)
