@@ -162,6 +162,13 @@ def _ptap(A: PETSc.Mat, P: PETSc.Mat) -> PETSc.Mat:
         opts.delValue("matptap_via")
 
 
+def _delete_options(keys: list[str]) -> None:
+    """Take ``keys`` (full option names) out of PETSc's options database."""
+    opts = PETSc.Options()
+    for key in keys:
+        opts.delValue(key)
+
+
 def _reason_name(code: int) -> str:
     for name in dir(PETSc.SNES.ConvergedReason):
         if not name.startswith("_") and getattr(PETSc.SNES.ConvergedReason, name) == code:
@@ -244,6 +251,12 @@ class NewtonSolver:
                 "must be a PETSc option name without the leading '-' and a value PETSc "
                 'accepts for it, e.g. snes_monitor = "ascii"',
             ) from None
+        # a solver dropped without destroy() takes its options out of PETSc's database
+        # too: left there unread (a solver that never solved), PETSc lists each as an
+        # "Option left" warning when the process ends
+        self._drop_options = weakref.finalize(
+            self, _delete_options, [f"{self.prefix}{k}" for k in self.options]
+        )
         self.rebuilds = 0  # SNES objects replaced after a PETSc error (see solve)
         self.solve_time = 0.0  # seconds inside SNES (assembly callbacks included)
 
@@ -456,6 +469,4 @@ class NewtonSolver:
         for m in (self._Jr, self._xr, self._xfull, self._Ffull, self._x_lim, self._dx_lim):
             if m is not None:
                 m.destroy()
-        opts = PETSc.Options()
-        for k in self.options:
-            opts.delValue(f"{self.prefix}{k}")
+        self._drop_options()

@@ -326,3 +326,24 @@ def test_a_dropped_solver_is_collected_with_its_snes():
     del newton
     gc.collect()
     assert alive() is None
+
+
+@pytest.mark.parametrize("solved", [False, True])
+def test_a_dropped_solver_takes_its_options_out_of_petsc(solved):
+    """Options a solver put into PETSc's database and nobody read (a solver that never
+    solved: the inner PC's options are read at the first factorisation) were listed by
+    PETSc as "Option left" warnings at the end of every test process; a solver dropped
+    without destroy() now deletes them when it is collected, as destroy() does."""
+    import gc
+
+    system = Cubic()
+    newton = NewtonSolver(system, prefix="dropped_")
+    opts = PETSc.Options()
+    assert opts.hasName("dropped_redistribute_mat_mumps_icntl_14")
+    if solved:
+        x = system.F.duplicate()
+        x.set(-2.0)
+        assert newton.solve(x).converged
+    del newton
+    gc.collect()
+    assert not [k for k in opts.getAll() if k.startswith("dropped_")]
