@@ -334,8 +334,10 @@ def _bound(x: float, up: bool) -> str:
     return f"{n * q:.4g}"
 
 
-#: The keys a tow that does not fit its spacing may be blamed on (:func:`_check_tows_fit`).
-TOW_FIT_KEYS = ("tows.width", "mesh.cell", "mesh.fiber_angle")
+#: The keys a tow that does not fit its spacing may be blamed on (:func:`_check_tows_fit`),
+#: the one named first last: of two that one source changes, the width is named before
+#: the cell, the cell before the angle.
+TOW_FIT_KEYS = ("mesh.fiber_angle", "mesh.cell", "tows.width")
 
 
 #: The keys of :data:`TOW_FIT_KEYS` the sources of the case being validated changed, in
@@ -1364,12 +1366,18 @@ def load_case(
 class _Changes:
     """Which of ``keys`` (dotted) the sources of a case changed, in order: a source
     that gives a key the value it already had (a shipped case file writing out the
-    defaults) does not count. Values that are not plain numbers are compared as they
-    are; the schema refuses a bad one afterwards."""
+    defaults) does not count; the keys one source changes are taken in the order of
+    ``keys``. Values that are not plain numbers are compared as they are; the schema
+    refuses a bad one afterwards. Keys the case's schema does not have are left out."""
 
     def __init__(self, cls: type[BaseModel], keys: Sequence[str]):
-        self.keys = tuple(keys)
-        self.value = {k: _schema_default(cls, k.split(".")) for k in self.keys}
+        self.value: dict[str, object] = {}
+        for key in keys:
+            try:
+                self.value[key] = _schema_default(cls, key.split("."))
+            except (KeyError, AttributeError):  # a case without that section or key
+                continue
+        self.keys = tuple(self.value)
         self.order: list[str] = []
 
     def note(self, data: Mapping) -> None:

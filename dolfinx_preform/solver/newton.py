@@ -184,7 +184,9 @@ class NewtonSolver:
         options: PETSc options merged over ``DEFAULT_OPTIONS`` and the system's
             ``newton_defaults`` (keys without prefix); a value ``None`` removes a default
             option.
-        prefix: options prefix; a unique ``preform_<n>_`` by default.
+        prefix: options prefix; a unique ``preform_<n>_`` by default. A prefix given
+            must not be another living solver's: a solver's options leave PETSc's
+            database with it (:meth:`destroy`, or when it is collected).
         stall_iterations: N > 0 stops a solve whose residual has not fallen below half
             its best earlier value within the last N iterations (reason ``STALLED``);
             0 (default): PETSc's own convergence test.

@@ -840,6 +840,16 @@ def test_the_widest_tow_an_error_prints_fits():
         # write out every default)
         ({"tows": {"width": 0.21}}, ["mesh.cell=1/8"], "mesh.cell"),
         ({}, ["mesh.cell=1/8", "tows.width=0.21"], "mesh.cell"),
+        # two changed by one source: the width before the cell, the cell before the angle
+        # (the order of the rule before the sources were told apart)
+        ({"tows": {"width": 0.25}, "mesh": {"cell": 0.125}}, [], "tows.width"),
+        # cell 1/4 in at atan(1/4) = 14.04 deg: cells of 1/4 × 1/16 in, the spacing
+        # 2 · 0.25 · sin(14.04 deg) = 0.121 in; an angle of 24.8 deg would fit
+        (
+            {},
+            [f"mesh={{cell = 0.25, fiber_angle = {math.degrees(math.atan(0.25))!r}}}"],
+            "mesh.cell",
+        ),
     ],
 )
 @pytest.mark.parametrize("name", ["bias-extension", "drape"])
@@ -854,6 +864,7 @@ def test_a_tow_that_does_not_fit_names_the_key_changed_last(tmp_path, name, file
     with pytest.raises(InputError) as ei:
         resolve_case(name, config=path, overrides=sets)
     assert_one_error(ei, field)
+    assert "the tow spacing" in ei.value.message
     if field == "tows.width":  # the widest tow it prints fits (a cell must also divide)
         widest = ei.value.message.split("must be in (0, ")[1].split("]")[0]
         case = resolve_case(name, config=path, overrides=[*sets, f"tows.width={widest}"])
