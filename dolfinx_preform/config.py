@@ -340,10 +340,22 @@ def _bound(x: float, up: bool) -> str:
 TOW_FIT_KEYS = ("mesh.fiber_angle", "mesh.cell", "tows.width")
 
 
-#: The keys of :data:`TOW_FIT_KEYS` the sources of the case being validated changed, in
-#: order (:func:`load_case`); None for a model built directly. A context variable, not
-#: pydantic's validation context: the models' own ``__init__`` (which turns pydantic's
-#: errors into one InputError) makes pydantic validate through it, and drop that context.
+#: The drape's sizes that must nest, 2 · punch_radius < holder_opening < the blank's
+#: sides < holder_size (:func:`_check_nesting`), the one named first last (as
+#: :data:`TOW_FIT_KEYS`).
+SIZE_KEYS = (
+    "mesh.width",
+    "mesh.length",
+    "tools.punch_radius",
+    "tools.holder_size",
+    "tools.holder_opening",
+)
+
+#: The keys of :data:`TOW_FIT_KEYS` and :data:`SIZE_KEYS` the sources of the case being
+#: validated changed, in order (:func:`load_case`); None for a model built directly. A
+#: context variable, not pydantic's validation context: the models' own ``__init__``
+#: (which turns pydantic's errors into one InputError) makes pydantic validate through
+#: it, and drop that context.
 _GIVEN: contextvars.ContextVar[tuple[str, ...] | None] = contextvars.ContextVar(
     "given", default=None
 )
@@ -397,6 +409,47 @@ def _check_tows_fit(mesh: MeshConfig, tows: TowConfig, given: Sequence[str] | No
         f"{_show(w)} in): must be in [asin(tows.width / (2 · cell)) = {_bound(least, True)}, "
         "90) deg (and cell · tan(fiber_angle) divide the width), or narrow tows.width",
     )
+
+
+def _check_nesting(mesh: MeshConfig, tools: ToolsConfig, given: Sequence[str] | None) -> None:
+    """The drape's sizes nest: 2 · punch_radius < holder_opening (the punch passes through
+    the opening) < the blank's sides (the holder holds the blank) < holder_size (the
+    blank lies between the plates). A size out of place is one error naming, of the
+    keys in the inequality that fails, the one the case's sources changed last
+    (``given``, as for :func:`_check_tows_fit`; else the holder's opening, then its
+    size), with the range the others leave it; a key whose range the others leave empty
+    is passed over."""
+    r, a, b = tools.punch_radius, tools.holder_opening, tools.holder_size
+    lo_side, hi_side = min(mesh.length, mesh.width), max(mesh.length, mesh.width)
+    short = "the blank's side" if lo_side == hi_side else "the blank's shorter side"
+    long = "the blank's side" if lo_side == hi_side else "the blank's longer side"
+    ranges = {
+        "tools.punch_radius": (r, 0.0, a / 2, "0", "tools.holder_opening / 2"),
+        "tools.holder_opening": (a, 2 * r, lo_side, "2 · tools.punch_radius", short),
+        "mesh.length": (mesh.length, a, b, "tools.holder_opening", "tools.holder_size"),
+        "mesh.width": (mesh.width, a, b, "tools.holder_opening", "tools.holder_size"),
+        "tools.holder_size": (b, hi_side, math.inf, long, ""),
+    }
+    sides = ("mesh.length", "mesh.width")
+    shortest = [k for k in sides if ranges[k][0] == lo_side]
+    longest = [k for k in sides if ranges[k][0] == hi_side]
+    for ok, keys, why in (
+        (2 * r < a, ["tools.holder_opening", "tools.punch_radius"], "the punch goes through it"),
+        (a < lo_side, ["tools.holder_opening", *shortest], "the plates hold the blank's edge"),
+        (hi_side < b, ["tools.holder_size", *longest], "the blank lies between the plates"),
+    ):
+        if ok:
+            continue
+        changed = [k for k in reversed(given or ()) if k in keys]
+        # the key changed last whose range the others leave open (else the first)
+        key = next((k for k in [*changed, *keys] if ranges[k][1] < ranges[k][2]), keys[0])
+        value, lo, hi, lo_name, hi_name = ranges[key]
+        if hi == math.inf:
+            bound = f"> {lo_name} = {_bound(lo, True)} in"
+        else:
+            lo_text = lo_name if lo == 0 else f"{lo_name} = {_bound(lo, True)}"
+            bound = f"in ({lo_text}, {hi_name} = {_bound(hi, False)}) in"
+        raise InputError(key, f"{_show(value)} in: must be {bound} ({why})")
 
 
 _MEDIUM_NAMES = ("E1", "E2", "E3", "nu1", "nu2", "nu3", "G", "capa", "thickness")
@@ -928,23 +981,6 @@ class ToolsConfig(_Model):
         ge=0,
     )
 
-    @model_validator(mode="after")
-    def _sizes(self) -> ToolsConfig:
-        if not self.holder_opening < self.holder_size:
-            raise InputError(
-                "holder_opening",
-                f"{_show(self.holder_opening)} must be in (2 · punch_radius = "
-                f"{_show(2 * self.punch_radius)}, holder_size = {_show(self.holder_size)}) in",
-            )
-        if not self.holder_opening > 2 * self.punch_radius:
-            raise InputError(
-                "holder_opening",
-                f"{_show(self.holder_opening)} must be in (2 · punch_radius = "
-                f"{_show(2 * self.punch_radius)}, holder_size = {_show(self.holder_size)}) in "
-                "(the punch passes through the opening)",
-            )
-        return self
-
 
 class DrapeLoadingConfig(_LoadPath):
     """Punch travel (in), from touching the flat blank to ``max_penetration``.
@@ -1182,19 +1218,7 @@ class DrapeCase(_Model):
                 "(they map each family onto the other's angle): must be false unless "
                 "mesh.fiber_angle = 45",
             )
-        big = max(self.mesh.length, self.mesh.width)
-        if not big < self.tools.holder_size:
-            raise InputError(
-                "tools.holder_size",
-                f"{_show(self.tools.holder_size)} must be > the blank's side "
-                f"{_show(big)} in (the blank lies between the plates)",
-            )
-        if not min(self.mesh.length, self.mesh.width) > self.tools.holder_opening:
-            raise InputError(
-                "tools.holder_opening",
-                f"{_show(self.tools.holder_opening)} must be < the blank's side "
-                f"{_show(min(self.mesh.length, self.mesh.width))} in (the holder must hold it)",
-            )
+        _check_nesting(self.mesh, self.tools, _GIVEN.get())
         return self
 
     def medium_parameters(self) -> TransitionMediumParameters:
@@ -1343,7 +1367,7 @@ def load_case(
     cls = _case_class(case)
     data: dict[str, Any] = {}
     files = [config] if isinstance(config, str | os.PathLike) else list(config or [])
-    track = _Changes(cls, TOW_FIT_KEYS)
+    track = _Changes(cls, TOW_FIT_KEYS + SIZE_KEYS)
     for path in files:
         content = read_toml(path)
         if "case" in content:

@@ -869,3 +869,38 @@ def test_a_tow_that_does_not_fit_names_the_key_changed_last(tmp_path, name, file
         widest = ei.value.message.split("must be in (0, ")[1].split("]")[0]
         case = resolve_case(name, config=path, overrides=[*sets, f"tows.width={widest}"])
         assert case.tows.width == float(widest)
+
+
+@pytest.mark.parametrize(
+    ("sets", "field", "says"),
+    [
+        # before: "tools.holder_opening: 6.0 must be in (2 · punch_radius = 10.0,
+        # holder_size = 10.0) in", an empty range naming a key the user had not touched
+        (["tools.punch_radius=5"], "tools.punch_radius", "(0, tools.holder_opening / 2 = 3)"),
+        # before: tools.holder_size named for the blank's length
+        (["mesh.length=12"], "mesh.length", "(tools.holder_opening = 6, tools.holder_size = 10)"),
+        (["mesh.width=5"], "mesh.width", "(tools.holder_opening = 6, tools.holder_size = 10)"),
+        (["tools.holder_size=7"], "tools.holder_size", "> the blank's side = 8 in"),
+        (["tools.holder_opening=9"], "tools.holder_opening", "(2 · tools.punch_radius = 4,"),
+        (["tools.holder_opening=3"], "tools.holder_opening", "the blank's side = 8)"),
+        # the key changed last, in the order given
+        (["tools.holder_opening=5", "tools.punch_radius=2.6"], "tools.punch_radius", "= 2.5)"),
+        (["tools.punch_radius=2.6", "tools.holder_opening=5"], "tools.holder_opening", "= 5.2,"),
+        # a key whose range the others leave empty is passed over: with a 5 in punch no
+        # opening fits the 8 in blank, so the punch is named though the opening came last
+        (["tools.punch_radius=5", "tools.holder_opening=7"], "tools.punch_radius", "= 3.5)"),
+    ],
+)
+def test_a_tool_size_out_of_place_names_the_key_changed_last(sets, field, says):
+    with pytest.raises(InputError) as ei:
+        load_case("drape", overrides=sets)
+    assert_one_error(ei, field)
+    assert says in ei.value.message, ei.value.message
+
+
+def test_a_drape_size_just_inside_its_printed_range_is_accepted():
+    with pytest.raises(InputError) as ei:
+        load_case("drape", overrides=["tools.punch_radius=5"])
+    top = float(ei.value.message.split("tools.holder_opening / 2 = ")[1].split(")")[0])
+    case = load_case("drape", overrides=[f"tools.punch_radius={top * (1 - 1e-9)!r}"])
+    assert case.tools.punch_radius < case.tools.holder_opening / 2
