@@ -413,43 +413,68 @@ def _check_tows_fit(mesh: MeshConfig, tows: TowConfig, given: Sequence[str] | No
 
 def _check_nesting(mesh: MeshConfig, tools: ToolsConfig, given: Sequence[str] | None) -> None:
     """The drape's sizes nest: 2 · punch_radius < holder_opening (the punch passes through
-    the opening) < the blank's sides (the holder holds the blank) < holder_size (the
-    blank lies between the plates). A size out of place is one error naming, of the
-    keys in the inequality that fails, the one the case's sources changed last
-    (``given``, as for :func:`_check_tows_fit`; else the holder's opening, then its
-    size), with the range the others leave it; a key whose range the others leave empty
-    is passed over."""
+    the opening) < the blank's sides (the plates hold its edge) < holder_size (the blank
+    lies between the plates). A size out of place is one error naming a key of the
+    inequality that fails, with the range the other keys leave it:
+
+    * of the keys the case's sources changed (``given``, as for :func:`_check_tows_fit`),
+      the one changed last whose range is not empty;
+    * else, if the sources changed some of them, the one changed last, saying that no
+      value fits and which other key must change too;
+    * else (a model built directly) the holder's opening, its size, then the blank.
+
+    A side named while the other side is out of place too says so."""
     r, a, b = tools.punch_radius, tools.holder_opening, tools.holder_size
     lo_side, hi_side = min(mesh.length, mesh.width), max(mesh.length, mesh.width)
-    short = "the blank's side" if lo_side == hi_side else "the blank's shorter side"
-    long = "the blank's side" if lo_side == hi_side else "the blank's longer side"
+    sides = {"mesh.length": mesh.length, "mesh.width": mesh.width}
+    shortest = [k for k, v in sides.items() if v == lo_side]
+    longest = [k for k, v in sides.items() if v == hi_side]
+    square = len(shortest) == 2
+    short = "the blank's side" if square else f"the blank's shorter side {shortest[0]}"
+    long = "the blank's side" if square else f"the blank's longer side {longest[0]}"
+    holder = ["tools.holder_opening", "tools.holder_size"]
+    # key: (value, lower bound, upper bound, their names, the keys they come from)
     ranges = {
-        "tools.punch_radius": (r, 0.0, a / 2, "0", "tools.holder_opening / 2"),
-        "tools.holder_opening": (a, 2 * r, lo_side, "2 · tools.punch_radius", short),
-        "mesh.length": (mesh.length, a, b, "tools.holder_opening", "tools.holder_size"),
-        "mesh.width": (mesh.width, a, b, "tools.holder_opening", "tools.holder_size"),
-        "tools.holder_size": (b, hi_side, math.inf, long, ""),
+        "tools.punch_radius": (r, 0.0, a / 2, "0", "tools.holder_opening / 2", holder[:1]),
+        "tools.holder_opening": (
+            a,
+            2 * r,
+            lo_side,
+            "2 · tools.punch_radius",
+            short,
+            ["tools.punch_radius", *shortest],
+        ),
+        "mesh.length": (mesh.length, a, b, *holder, holder),
+        "mesh.width": (mesh.width, a, b, *holder, holder),
+        "tools.holder_size": (b, hi_side, math.inf, long, "", longest),
     }
-    sides = ("mesh.length", "mesh.width")
-    shortest = [k for k in sides if ranges[k][0] == lo_side]
-    longest = [k for k in sides if ranges[k][0] == hi_side]
+    punch = "the punch passes through the opening"
     for ok, keys, why in (
-        (2 * r < a, ["tools.holder_opening", "tools.punch_radius"], "the punch goes through it"),
+        (2 * r < a, ["tools.holder_opening", "tools.punch_radius"], punch),
         (a < lo_side, ["tools.holder_opening", *shortest], "the plates hold the blank's edge"),
         (hi_side < b, ["tools.holder_size", *longest], "the blank lies between the plates"),
     ):
         if ok:
             continue
         changed = [k for k in reversed(given or ()) if k in keys]
-        # the key changed last whose range the others leave open (else the first)
-        key = next((k for k in [*changed, *keys] if ranges[k][1] < ranges[k][2]), keys[0])
-        value, lo, hi, lo_name, hi_name = ranges[key]
+        fits = [k for k in (changed or keys) if ranges[k][1] < ranges[k][2]]
+        key = fits[0] if fits else (changed or keys)[0]
+        value, lo, hi, lo_name, hi_name, sources = ranges[key]
+        lo_text = lo_name if lo == 0 else f"{lo_name} = {_bound(lo, True)}"
+        if not fits:
+            others = " or ".join(k for k in sources if k != key)
+            raise InputError(
+                key,
+                f"{_show(value)} in: no value fits, {lo_name} = {_num(lo)} is not below "
+                f"{hi_name} = {_num(hi)} in ({why}): change {others} too",
+            )
         if hi == math.inf:
-            bound = f"> {lo_name} = {_bound(lo, True)} in"
+            bound = f"> {lo_text} in"
         else:
-            lo_text = lo_name if lo == 0 else f"{lo_name} = {_bound(lo, True)}"
             bound = f"in ({lo_text}, {hi_name} = {_bound(hi, False)}) in"
-        raise InputError(key, f"{_show(value)} in: must be {bound} ({why})")
+        both = [k for k in keys if k in sides and k != key]
+        also = f"; {both[0]} = {_show(sides[both[0]])} in too" if key in sides and both else ""
+        raise InputError(key, f"{_show(value)} in: must be {bound} ({why}{also})")
 
 
 _MEDIUM_NAMES = ("E1", "E2", "E3", "nu1", "nu2", "nu3", "G", "capa", "thickness")
@@ -943,7 +968,11 @@ class ToolsConfig(_Model):
     coefficient beyond, with the elastic slip carried from step to step (and in the
     checkpoints); ``"slip_rate"`` is viscous below ``slip_rate_regularisation`` (in/s; the
     punch moves at ``loading.punch_speed``), without history (the default of session 8's
-    code). See ``dolfinx_preform.solver.nodal.PenaltyContact``."""
+    code). See ``dolfinx_preform.solver.nodal.PenaltyContact``.
+
+    The sizes are checked against each other and the blank by the drape case
+    (:func:`_check_nesting`): 2 · punch_radius < holder_opening < the blank's sides <
+    holder_size."""
 
     _section: ClassVar[str] = "tools"
 
@@ -1199,6 +1228,7 @@ class DrapeCase(_Model):
                 # and another case may share it
                 object.__setattr__(self, "solver", self.solver.model_copy())
                 object.__setattr__(self.solver, "impose_symmetry", auto)
+        _check_nesting(self.mesh, self.tools, _GIVEN.get())  # before the symmetry's hints
         if self.solver.impose_symmetry and self.solver.method == "explicit":
             raise InputError(
                 "solver.impose_symmetry",
@@ -1218,7 +1248,6 @@ class DrapeCase(_Model):
                 "(they map each family onto the other's angle): must be false unless "
                 "mesh.fiber_angle = 45",
             )
-        _check_nesting(self.mesh, self.tools, _GIVEN.get())
         return self
 
     def medium_parameters(self) -> TransitionMediumParameters:

@@ -889,6 +889,23 @@ def test_a_tow_that_does_not_fit_names_the_key_changed_last(tmp_path, name, file
         # a key whose range the others leave empty is passed over: with a 5 in punch no
         # opening fits the 8 in blank, so the punch is named though the opening came last
         (["tools.punch_radius=5", "tools.holder_opening=7"], "tools.punch_radius", "= 3.5)"),
+        # no value of the key changed last fits: said so, with the keys to change too
+        # (before this, "must be in (2 · tools.punch_radius = 10, the blank's side = 8)")
+        (
+            ["tools.punch_radius=5", "tools.holder_opening=11"],
+            "tools.holder_opening",
+            "no value fits, 2 · tools.punch_radius = 10 is not below the blank's side = 8 in",
+        ),
+        # both sides of a square blank out of place: the other one is named too
+        (["mesh.length=5", "mesh.width=5"], "mesh.width", "; mesh.length = 5.0 in too)"),
+        # a blank that is not square: which side bounds the holder
+        (
+            ["mesh.length=9", "tools.holder_size=8.5"],
+            "tools.holder_size",
+            "> the blank's longer side mesh.length = 9 in",
+        ),
+        # before the symmetry's own check, whose hint (a square blank) would not fit
+        (["mesh.width=5", "solver.impose_symmetry=true"], "mesh.width", "(tools.holder_opening"),
     ],
 )
 def test_a_tool_size_out_of_place_names_the_key_changed_last(sets, field, says):
