@@ -435,7 +435,14 @@ def _check_nesting(mesh: MeshConfig, tools: ToolsConfig, given: Sequence[str] | 
     holder = ["tools.holder_opening", "tools.holder_size"]
     # key: (value, lower bound, upper bound, their names, the keys they come from)
     ranges = {
-        "tools.punch_radius": (r, 0.0, a / 2, "0", "tools.holder_opening / 2", holder[:1]),
+        "tools.punch_radius": (
+            r,
+            0.0,
+            a / 2,
+            "0",
+            "tools.holder_opening / 2",
+            ["tools.holder_opening"],
+        ),
         "tools.holder_opening": (
             a,
             2 * r,

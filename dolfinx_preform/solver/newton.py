@@ -242,8 +242,7 @@ class NewtonSolver:
         try:
             self.snes = self._make_snes()
         except PETSc.Error as e:  # an option PETSc cannot take
-            for key in placed:
-                opts.delValue(key)
+            _delete_options(placed)
             # PETSc's own last line says what it refused ("Unsupported viewer true")
             said = [ln.split("]", 1)[-1].strip() for ln in str(e).splitlines()[1:]]
             why = f": {said[-1]}" if said and said[-1] else ""
