@@ -11,9 +11,8 @@ linear solves); punch force at the thesis' 0.25 / 1.0 / 2.25 in and at the end; 
 largest tow strain and tool penetration; the kinetic and dissipated energy shares of the
 punch work; why steps were rejected (counted by reason); the wrinkling indicator; the
 symmetry errors (diagonal mirrors and 180° rotation exact, x/y mirrors approximate);
-the shear angle along the x axis through the pole on the punch against the pin-jointed
-net on the sphere
-(:func:`~dolfinx_preform.post.theory.pin_jointed_net_on_sphere`); the draw-in of the
+the shear angle on the punch along the x axis and the diagonal through the pole against
+the pin-jointed net on the sphere (:mod:`dolfinx_preform.post.shear_profile`); the draw-in of the
 corners on the diagonal tows against an inextensible tow's
 (:func:`~dolfinx_preform.post.theory.diagonal_tow_drawin`). Written to
 benchmarks/results/drape.json (merged by key); for the pictures run
@@ -36,7 +35,6 @@ from mpi4py import MPI
 
 from dolfinx_preform.cases.drape import Drape, edge_entered_opening_at
 from dolfinx_preform.config import load_case
-from dolfinx_preform.post.theory import pin_jointed_net_on_sphere
 
 comm = MPI.COMM_WORLD
 HERE = Path(__file__).resolve().parent
@@ -77,13 +75,7 @@ def main():
         i = np.flatnonzero(np.isclose(d, level))
         return float(h[i[0]][key]) if len(i) else None
 
-    r_sim, s_sim = run.axis_shear()
-    R = case.tools.punch_radius
-    ij, _P, s_net = pin_jointed_net_on_sphere(R, 0.05, 60)
-    axis = (ij[:, 0] == -ij[:, 1]) & np.isfinite(s_net)
-    r_net = 0.05 * np.sqrt(2) * np.abs(ij[axis, 0])
-    order = np.argsort(r_net)
-    s_ref = np.interp(r_sim, r_net[order], s_net[axis][order], right=np.nan)
+    profiles = run.shear_profiles() or {}  # None unless the tows cross at 90°
     last = h[-1] if h else {}
     work = last.get("punch_work", 0.0)
     its = outcome.newton_iterations
@@ -139,14 +131,17 @@ def main():
         if outcome.final_elongation > 0
         else None,
         "symmetry_errors": run.symmetry_errors(),
-        "axis_shear_vs_pin_jointed_net": [
-            {"r_in": float(a), "shear_deg": float(b), "pin_jointed_deg": float(c)}
-            for a, b, c in zip(r_sim, s_sim, s_ref, strict=True)
-        ],
+        # the final state's shear on the punch along the blank's x axis (records before
+        # session 23 have only this one) and diagonal, against the pin-jointed net
+        **{
+            f"{line}_shear_vs_pin_jointed_net": [
+                {"r_in": float(a), "shear_deg": float(b), "pin_jointed_deg": float(c)}
+                for a, b, c in zip(p["r"], p["shear"], p["pin_jointed"], strict=True)
+            ]
+            for line, p in profiles.items()
+        },
     }
-    say(
-        json.dumps({k: v for k, v in rec.items() if k != "axis_shear_vs_pin_jointed_net"}, indent=1)
-    )
+    say(json.dumps({k: v for k, v in rec.items() if not k.endswith("_net")}, indent=1))
     if comm.rank == 0:
         data = json.loads(OUT.read_text()) if OUT.exists() else {}
         config = f" config={args.config}" if args.config else ""

@@ -619,10 +619,18 @@ class Drape:
             out[name] = float(np.abs(u[img[ok]] - u[ok] @ M.T).max() / scale)
         return out
 
-    def axis_shear(self) -> tuple[np.ndarray, np.ndarray]:
-        """Shear angle (deg) of the crossings on the punch along the blank's x axis
-        through the pole, against their reference distance from the pole (in); gathered
-        on every rank, sorted by distance."""
+    def line_shear(self, line: str = "axis") -> tuple[np.ndarray, np.ndarray]:
+        """The crossings on the punch along a line of the undeformed blank through the
+        pole: their undeformed in-plane positions from the pole ((m, 2), in) and shear
+        angles (deg); gathered on every rank, sorted by distance from the pole (then x,
+        then y). ``line``: ``"axis"``, the blank's x axis, or ``"diagonal"``, the line
+        x − L/2 = y − W/2 (see :mod:`~..post.shear_profile`). A crossing counts when its
+        shell's centroid lies within 0.51 of a cell width of the line and all four of
+        its nodes touch the punch (gap below 1e-3 of a cell width). Collective."""
+        from ..post.shear_profile import LINES
+
+        if line not in LINES:
+            raise ValueError(f"line = {line!r}: must be one of {LINES}")
         mesh = self.preform.membrane
         n_local = mesh.topology.index_map(2).size_local
         X, x = cell_node_positions(mesh, self.system.u)
@@ -632,11 +640,38 @@ class Drape:
         on = (g.reshape(-1, 4) < 1e-3 * self.spec.hx).all(axis=1)
         crossing = np.zeros(n_local, bool)
         crossing[self._crossing] = True
-        sel = on & crossing & (np.abs(Xc[:, 1]) <= 0.51 * self.spec.hx)
-        r = np.concatenate(self.comm.allgather(np.linalg.norm(Xc[sel], axis=1)))
+        if line == "axis":
+            off = np.abs(Xc[:, 1])
+        else:
+            off = np.abs(Xc[:, 0] - Xc[:, 1]) / np.sqrt(2.0)
+        sel = on & crossing & (off <= 0.51 * self.spec.hx)
+        xy = np.concatenate(self.comm.allgather(Xc[sel])).reshape(-1, 2)
         s = np.concatenate(self.comm.allgather(np.abs(90.0 - self.angle.x.array[:n_local][sel])))
-        order = np.argsort(r)
-        return r[order], s[order]
+        order = np.lexsort((xy[:, 1], xy[:, 0], np.linalg.norm(xy, axis=1)))
+        return xy[order], s[order]
+
+    def shear_profiles(self) -> dict | None:
+        """The shear on the punch along both lines of :mod:`~..post.shear_profile`
+        against the pin-jointed net on a sphere of the punch's radius:
+        ``{line: {"x", "y", "r", "shear", "pin_jointed"}}`` (undeformed position from the
+        pole and its distance, in; deg; NaN where the net has no value), the same on
+        every rank; None unless the tows cross at 90° (``mesh.fiber_angle`` = 45°), as
+        the net's do. Uses the fiber angle of the last :meth:`measures`. Collective."""
+        from ..post.shear_profile import LINES, net_shear
+
+        if not math.isclose(self.spec.fiber_angle, 45.0, rel_tol=0.0, abs_tol=1e-9):
+            return None
+        out = {}
+        for line in LINES:
+            xy, s = self.line_shear(line)
+            out[line] = {
+                "x": xy[:, 0],
+                "y": xy[:, 1],
+                "r": np.linalg.norm(xy, axis=1),
+                "shear": s,
+                "pin_jointed": net_shear(self.case.tools.punch_radius, xy),
+            }
+        return out
 
     def _tow_strain(self) -> np.ndarray:
         tow = self.system.tow

@@ -74,7 +74,6 @@ from mpi4py import MPI
 
 from ..exceptions import InputError
 from ..post.measures import corner_jacobians
-from ..post.wrinkles import LEVELS_FILE, write_levels
 from ..solver.explicit import (
     CentralDifference,
     Densities,
@@ -686,15 +685,12 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
     from ..config import case_to_dict, case_to_toml
     from ..results import (
         HISTORY_FILE,
-        SUMMARY_FILE,
         HistoryWriter,
-        _on_rank0,
         discard_if_empty,
         prepare_run_directory,
-        write_json_atomic,
     )
     from .drape_explicit_restart import ExplicitDrapeCheckpointer, restore_explicit_drape
-    from .drape_runner import _gather_cells, _plots, drape_summary
+    from .drape_runner import _gather_cells, drape_summary, write_results
     from .explicit_run import ENERGY_FILE
 
     resume_from = None
@@ -766,15 +762,12 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
         finally:
             if writer is not None:
                 writer.close()
-    summary = drape_summary(run, outcome, t_setup)
+    summary = drape_summary(run, outcome, t_setup, frames)
     summary.update(
         newton_iterations=0,
         restarted_from_step=resume.step if resume is not None else None,
         explicit=xrun.summary(outcome),
     )
-    write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
-    _on_rank0(comm, lambda: write_levels(Path(run_dir) / LEVELS_FILE, frames))
-    if out_cfg.plots and outcome.history:  # on rank 0; a failure raises on every rank
-        _on_rank0(comm, lambda: _plots(run, outcome, frames, Path(run_dir)))
+    write_results(run, outcome, frames, run_dir, summary)
     release_run(xrun, run, comm=comm)
     return outcome, run_dir

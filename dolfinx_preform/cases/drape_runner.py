@@ -10,7 +10,11 @@
 ``DIR/wrinkling_map.png`` the wrinkling field (:meth:`.drape.Drape.wrinkling_field`) there;
 ``DIR/curves.png``   punch force, draw-in and energies against the punch travel;
 ``DIR/levels.npz``   the blank's cell corners, shear and wrinkling at each output level
-                     (:func:`~..post.wrinkles.write_levels`; also for a run that stopped).
+                     (:func:`~..post.wrinkles.write_levels`; also for a run that stopped);
+``DIR/shear_profile.csv`` the shear on the punch along the blank's x axis and diagonal at
+                     each output level, against the pin-jointed net on a sphere of the
+                     punch's radius (:mod:`~..post.shear_profile`; ±45° blanks only;
+                     also for a run that stopped), drawn in ``DIR/shear_profile.png``.
 
 Units: in, lbf, s, lbf·in, degrees.
 """
@@ -25,6 +29,7 @@ from mpi4py import MPI
 
 from .. import __version__
 from ..config import case_to_dict, case_to_toml
+from ..post.shear_profile import PROFILE_FILE, profile_summary, write_profiles
 from ..post.wrinkles import LEVELS_FILE, write_levels
 from ..results import (
     HISTORY_FILE,
@@ -38,14 +43,17 @@ from ..results import (
 from ..solver.lifetime import release_run
 from .runner import UNITS
 
-__all__ = ["drape_summary", "run_drape"]
+__all__ = ["drape_summary", "run_drape", "write_results"]
 
 
 def _gather_cells(run, values, wrinkling=None):
     """Reference and current cyclic corners and one value per cell (and, if given, the
-    wrinkling field per cell), on rank 0."""
+    wrinkling field per cell), on rank 0, with the shear profiles on the punch
+    (:meth:`~.drape.Drape.shear_profiles`, ``"shear_profiles"``, None where the blank
+    has none). Collective."""
     from ..post.measures import cell_node_positions
 
+    profiles = run.shear_profiles()
     mesh = run.preform.membrane
     n = mesh.topology.index_map(2).size_local
     X, x = cell_node_positions(mesh, run.system.u)
@@ -63,6 +71,7 @@ def _gather_cells(run, values, wrinkling=None):
     }
     if wrinkling is not None:
         frame["wrinkling"] = np.concatenate([p[4] for p in parts])[order]
+    frame["shear_profiles"] = profiles
     return frame
 
 
@@ -137,22 +146,30 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
         finally:
             if writer is not None:
                 writer.close()
-    summary = drape_summary(run, outcome, t_setup)
+    summary = drape_summary(run, outcome, t_setup, frames)
     summary.update(
         newton_iterations=outcome.newton_iterations,
         time_in_newton=run.newton.solve_time,
         time_assembling_jacobian=run.system.timers["jacobian"],
         restarted_from_step=resume.step if resume is not None else None,
     )
-    write_json_atomic(Path(run_dir) / SUMMARY_FILE, summary, comm)
-    _on_rank0(comm, lambda: write_levels(Path(run_dir) / LEVELS_FILE, frames))
-    if out_cfg.plots and outcome.history:  # on rank 0; a failure raises on every rank
-        _on_rank0(comm, lambda: _plots(run, outcome, frames, Path(run_dir)))
+    write_results(run, outcome, frames, run_dir, summary)
     release_run(run, comm=comm)
     return outcome, run_dir
 
 
-def drape_summary(run, outcome, setup_time: float) -> dict:
+def write_results(run, outcome, frames, run_dir, summary: dict) -> None:
+    """What both drape solvers write at the end of a run: ``summary.json``,
+    ``levels.npz``, ``shear_profile.csv`` and (``output.plots``) the pictures. Collective."""
+    comm, run_dir = run.comm, Path(run_dir)
+    write_json_atomic(run_dir / SUMMARY_FILE, summary, comm)
+    _on_rank0(comm, lambda: write_levels(run_dir / LEVELS_FILE, frames))
+    _on_rank0(comm, lambda: write_profiles(run_dir / PROFILE_FILE, frames))
+    if run.case.output.plots and outcome.history:  # on rank 0; a failure raises on all
+        _on_rank0(comm, lambda: _plots(run, outcome, frames, run_dir))
+
+
+def drape_summary(run, outcome, setup_time: float, frames=None) -> dict:
     """The ``summary.json`` entries both drape solvers write: status and reason, the final
     state, the largest tow strain and tool penetration (against the tow thickness), the
     energy shares of the punch work, the holder margin (and the penetration where the
@@ -161,7 +178,10 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
     :func:`~..post.theory.diagonal_tow_drawin`), the largest wrinkling indicator, the
     symmetry errors (:meth:`~.drape.Drape.symmetry_errors`), counts (with the rejected
     load steps by reason), timings, mesh, units
-    and the case. ``run`` is the :class:`~.drape.Drape` (the explicit run's own one). Collective.
+    and the case; with ``frames`` (rank 0's output levels), the shear on the punch against
+    the pin-jointed net at each level (``shear_vs_pin_jointed``,
+    :func:`~..post.shear_profile.profile_summary`). ``run`` is the
+    :class:`~.drape.Drape` (the explicit run's own one). Collective.
     """
     from .drape import edge_entered_opening_at
 
@@ -190,6 +210,11 @@ def drape_summary(run, outcome, setup_time: float) -> dict:
         "drawin": _drawin(run, outcome, last),
         "max_wrinkling": max((r["wrinkling"] for r in outcome.history), default=None),
         "symmetry_errors": run.symmetry_errors(),
+        # per output level and line (the blank's x axis, its diagonal): the shear on the
+        # punch against the pin-jointed net on a sphere of the punch's radius, deg
+        "shear_vs_pin_jointed": comm.bcast(
+            profile_summary(frames) if comm.rank == 0 and frames else [], root=0
+        ),
         "bending_energy": bending,
         "bending_energy_share": (bending / work) if work > 0 else None,
         "kinetic_energy_share": (last.get("kinetic_energy", 0.0) / work) if work > 0 else None,
@@ -251,6 +276,7 @@ def _plots(run, outcome, frames, run_dir: Path):
         plot_wrinkling_map,
         render_drape,
     )
+    from ..post.shear_profile import plot_profiles
 
     hist = {k: np.array([r[k] for r in outcome.history]) for k in outcome.history[0]}
     spec = run.spec
@@ -264,6 +290,7 @@ def _plots(run, outcome, frames, run_dir: Path):
         plot_shear_map(frames[-1], run_dir / "shear_map.png", title=title)
         if "wrinkling" in frames[-1]:  # frames restored from older checkpoints have none
             plot_wrinkling_map(frames[-1], run_dir / "wrinkling_map.png", title=title)
+        plot_profiles(frames, run.case.tools.punch_radius, run_dir / "shear_profile.png", title)
 
 
 def _quarter(run) -> int | None:

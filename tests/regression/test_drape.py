@@ -1,6 +1,7 @@
 """The hemisphere drape (issue 4) on a reduced blank: symmetry, physics sanity, outputs,
 serial == parallel. The thesis-size run is ``benchmarks/drape.py``."""
 
+import csv
 import json
 from pathlib import Path
 
@@ -9,10 +10,13 @@ import pytest
 from mpi4py import MPI
 
 from dolfinx_preform.cases.drape import HISTORY_COLUMNS, Drape
+from dolfinx_preform.cases.registry import resolve_case
 from dolfinx_preform.cli import main
 from dolfinx_preform.config import load_case
 from dolfinx_preform.post.wrinkles import read_levels
 from dolfinx_preform.results import read_history
+
+REPO = Path(__file__).resolve().parents[2]
 
 #: The reduced drape of CI: cell 1/2 in (256 + 256 elements), the punch to 0.2 in.
 REDUCED = {"mesh.cell": "0.5", "loading.max_penetration": "0.2", "loading.output_levels": "[0.1]"}
@@ -126,6 +130,77 @@ def test_preform_run_drape_writes_its_results(shared_tmp):
     # the pole (the top of the deformed blank) rises with the punch
     assert levels["x"][-1][..., 2].max() == pytest.approx(0.2, abs=1e-3)
     assert np.nanmax(levels["wrinkling"][-1]) == pytest.approx(hist["wrinkling"][-1])
+
+
+#: The drape demo's case (the faster thesis command: clamped at 0.05 psi, friction 0.3,
+#: tows in compression, D = 3.4e-6 lbf·in, the symmetry eliminated) at cell 1/4 in to
+#: 1.0 in, output at 0.5 in: about 1 s of load loop, and crossings on the punch past the
+#: pole's ring along the axis.
+PROFILED = [
+    "mesh.cell=0.25",
+    "loading.max_penetration=1.0",
+    "loading.output_levels=[0.5]",
+    "output.fields=false",
+    "output.checkpoint_every=0",
+]
+
+
+def test_the_drape_reports_its_shear_on_the_punch_against_the_pin_jointed_net(shared_tmp):
+    """``shear_profile.csv`` (and ``.png``, and ``summary.json``'s
+    ``shear_vs_pin_jointed``): the crossings on the punch along the blank's x axis and
+    diagonal at each output level, against the pin-jointed net on a sphere of the
+    punch's radius; the same at two ranks as serially."""
+    from dolfinx_preform.post.shear_profile import PROFILE_COLUMNS, net_shear, profile_summary
+
+    config = REPO / "demos" / "drape_clamped.toml"
+    out = shared_tmp / "profiled"
+    sets = [a for kv in PROFILED for a in ("--set", kv)]
+    assert main(["run", "drape", "--config", str(config), "--out", str(out), "--quiet", *sets]) == 0
+    assert (out / "shear_profile.png").is_file()
+    with open(out / "shear_profile.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == PROFILE_COLUMNS
+    d = {k: np.array([r[i] for r in rows[1:]]) for i, k in enumerate(PROFILE_COLUMNS)}
+    num = {k: d[k].astype(float) for k in PROFILE_COLUMNS if k != "line"}
+    assert set(num["penetration"]) == {0.5, 1.0}
+    xy = np.stack([num["x"], num["y"]], axis=1)
+    np.testing.assert_allclose(num["r"], np.linalg.norm(xy, axis=1), rtol=1e-14)
+    np.testing.assert_allclose(num["pin_jointed"], net_shear(2.0, xy), rtol=1e-12)
+    last = num["penetration"] == 1.0
+    axis, diagonal = last & (d["line"] == "axis"), last & (d["line"] == "diagonal")
+    # at 1.0 in the axis has crossings on the punch past the four round the pole
+    assert num["r"][axis].max() > 0.6 and num["shear"][axis].max() > 1.0
+    # the symmetry is imposed: a crossing on the diagonal is its own mirror image, so its
+    # tows stay at 90°; the 180° rotation pairs (x, y) with (−x, −y) at the same shear
+    assert np.abs(num["shear"][diagonal]).max() < 1e-9
+    for line in ("axis", "diagonal"):
+        sel = last & (d["line"] == line)
+        p, s = np.round(xy[sel], 9), num["shear"][sel]
+        for k in range(len(s)):  # the image (−x, −y) of each crossing is on the line too
+            (image,) = np.flatnonzero((p == -p[k]).all(axis=1))
+            assert s[image] == pytest.approx(s[k], abs=1e-9)
+    # on the punch the blank follows the net: measured here 0.44 and 0.50° below it at
+    # r = 0.40 and 0.64 in (and within 0.22° up to 11° of shear on the thesis mesh at
+    # 2.25 in, README); 1° is the bound of this coarse mesh
+    np.testing.assert_allclose(num["shear"][axis], num["pin_jointed"][axis], atol=1.0)
+    summary = json.loads((out / "summary.json").read_text())
+    keys = ("x", "y", "r", "shear", "pin_jointed")
+    frames = []
+    for level in (0.5, 1.0):
+        at = {ln: (num["penetration"] == level) & (d["line"] == ln) for ln in ("axis", "diagonal")}
+        profiles = {ln: {k: num[k][sel] for k in keys} for ln, sel in at.items()}
+        frames.append({"penetration": level, "shear_profiles": profiles})
+    assert summary["shear_vs_pin_jointed"] == profile_summary(frames)
+    # serially the same crossings and shear (at two ranks: gathered from both)
+    case = resolve_case("drape", config=config, overrides=PROFILED)
+    run = Drape(case, MPI.COMM_SELF)
+    assert run.run().status == "completed"
+    run.measures()
+    own = run.shear_profiles()
+    for line in ("axis", "diagonal"):
+        sel = last & (d["line"] == line)
+        np.testing.assert_allclose(own[line]["x"], num["x"][sel], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(own[line]["shear"], num["shear"][sel], rtol=1e-7, atol=1e-9)
 
 
 def test_restart_of_a_drape_without_a_checkpoint_is_refused(shared_tmp):
