@@ -29,6 +29,7 @@ Units: inch. The builder is a pure function of its parameters; gmsh runs on one 
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 
@@ -93,10 +94,31 @@ class CheckerboardSpec:
     def from_tow_spacing(
         cls, length: float, width: float, tow_spacing: float, fiber_angle: float = 45.0
     ) -> CheckerboardSpec:
-        """Spec from the perpendicular spacing s of parallel tows: hx = s / (2 sin θ0)."""
+        """Spec from the perpendicular spacing s of parallel tows: hx = s / (2 sin θ0).
+
+        A spacing whose cell does not fit the blank is reported under ``tow_spacing``,
+        with the nearest spacings that fit (the cell's own check would name ``cell``,
+        a key the caller did not give)."""
         s = positive("tow_spacing", tow_spacing, "in")
         theta = in_open_interval("fiber_angle", fiber_angle, 0.0, 90.0, "deg")
-        return cls(length, width, s / (2.0 * math.sin(math.radians(theta))), theta)
+        sin = 2.0 * math.sin(math.radians(theta))
+        try:
+            return cls(length, width, s / sin, theta)
+        except InputError as e:
+            if e.field != "cell":
+                raise
+            fits = []  # the spacings of the cell counts next to this one that fit
+            n = positive("length", length, "in") / (s / sin)
+            for k in sorted({max(1, math.floor(n)), max(1, math.ceil(n))}):
+                with contextlib.suppress(InputError):
+                    fits.append(f"{cls(length, width, length / k, theta).tow_spacing:.6g}")
+            hint = f": e.g. {' or '.join(fits)} in" if fits else ""
+            raise InputError(
+                "tow_spacing",
+                f"{s:g} in gives cells of {s / sin:.6g} in, and {e.message}; the spacing "
+                f"must be 2 sin(fiber_angle) · length / n for a whole n whose cells also "
+                f"divide the width{hint}",
+            ) from None
 
     @property
     def hx(self) -> float:

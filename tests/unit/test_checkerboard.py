@@ -88,6 +88,24 @@ def test_from_tow_spacing():
     assert spec.tow_spacing == pytest.approx(0.2357, abs=1e-4)  # BRIEF §2: h√2
 
 
+def test_a_tow_spacing_that_does_not_fit_is_named_with_spacings_that_do():
+    """A spacing whose cell does not divide the blank is reported under ``tow_spacing``
+    (not ``cell``, which the caller did not give), with the spacings of the nearest cell
+    counts: 0.3 in on 8 in gives 37.7 cells of 0.2121 in; 37 and 38 cells give
+    2 sin 45° · 8 / 37 = 0.305776 and 8√2 / 38 = 0.297729 in, and each is accepted."""
+    with pytest.raises(InputError) as ei:
+        CheckerboardSpec.from_tow_spacing(8.0, 8.0, 0.3)
+    assert ei.value.field == "tow_spacing"
+    assert "e.g. 0.305776 or 0.297729 in" in ei.value.message
+    for n, s in ((37, 0.305776), (38, 0.297729)):
+        spec = CheckerboardSpec.from_tow_spacing(8.0, 8.0, 8 * math.sqrt(2) / n)
+        assert (spec.nx, spec.tow_spacing) == (n, pytest.approx(s, abs=1e-6))
+    # no cell count fits a 30° blank's width (8 / (hx tan 30°) = n√3 is never whole)
+    with pytest.raises(InputError) as ei:
+        CheckerboardSpec.from_tow_spacing(8.0, 8.0, 0.3, 30.0)
+    assert ei.value.field == "tow_spacing" and "e.g." not in ei.value.message
+
+
 def test_far_edges_are_exact():
     cb = checkerboard_arrays(CheckerboardSpec(16.0, 8.0, 1 / 6))
     assert cb.nodes[:, 0].max() == 16.0
