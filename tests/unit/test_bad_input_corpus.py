@@ -280,6 +280,7 @@ def _api_cases():
         (lambda: CheckerboardSpec(16.0, 8.0, 1 / 6, 95.0), "fiber_angle"),
         (lambda: CheckerboardSpec(-16.0, 8.0, 1 / 6), "length"),
         (lambda: CheckerboardSpec.from_tow_spacing(16.0, 8.0, -0.25), "tow_spacing"),
+        (lambda: CheckerboardSpec.from_tow_spacing(8.0, 8.0, 0.3), "tow_spacing"),  # no fit
         (lambda: jamming_angle(0.3, 0.25), "tow_width"),  # a tow wider than its spacing
         (lambda: jamming_angle(0.21, 0.0), "tow_spacing"),
         (lambda: TowSection(E=-1.0), "tows.E"),
