@@ -432,6 +432,11 @@ class Drape:
         cr = pm.membrane_cells.find(tags.CROSSING_SHELL)
         crossing[cr[cr < n_local]] = True
         self._crossing = np.flatnonzero(crossing)
+        self._diagonal_sign = self._tow_diagonal(X[:n_local][crossing, :2] - self.center)
+        if self._profiled():  # the reference net, built here rather than in the load loop
+            from ..post.shear_profile import net_shear
+
+            net_shear(self.case.tools.punch_radius, np.zeros((1, 2)))
         r = max(0.25, 1.5 * self.spec.hx)
         self._pole = np.flatnonzero(crossing & (np.abs(X[:, :2] - self.center).max(axis=1) <= r))
         if self.comm.allreduce(len(self._pole)) == 0:
@@ -619,18 +624,36 @@ class Drape:
             out[name] = float(np.abs(u[img[ok]] - u[ok] @ M.T).max() / scale)
         return out
 
+    def _tow_diagonal(self, xy) -> int | None:
+        """The sign of the 45° line through the pole that the crossings lie on (+1:
+        x − L/2 = y − W/2, −1: the other), from the crossings' centroids ``xy`` (from the
+        pole); +1 where both lines carry crossings, None where neither does. Collective."""
+        from ..post.shear_profile import line_direction, line_offset
+
+        tol = 0.25 * self.spec.hx
+        counts = [
+            self.comm.allreduce(int((line_offset(xy, line_direction("diagonal", k)) < tol).sum()))
+            for k in (1, -1)
+        ]
+        return 1 if counts[0] else (-1 if counts[1] else None)
+
+    def _profiled(self) -> bool:
+        """Whether the blank gets shear profiles: tows that cross at 90°, as the net's."""
+        return math.isclose(self.spec.fiber_angle, 45.0, rel_tol=0.0, abs_tol=1e-9)
+
     def line_shear(self, line: str = "axis") -> tuple[np.ndarray, np.ndarray]:
         """The crossings on the punch along a line of the undeformed blank through the
         pole: their undeformed in-plane positions from the pole ((m, 2), in) and shear
-        angles (deg); gathered on every rank, sorted by distance from the pole (then x,
-        then y). ``line``: ``"axis"``, the blank's x axis, or ``"diagonal"``, the line
-        x − L/2 = y − W/2 (see :mod:`~..post.shear_profile`). A crossing counts when its
-        shell's centroid lies within 0.51 of a cell width of the line and all four of
-        its nodes touch the punch (gap below 1e-3 of a cell width). Collective."""
-        from ..post.shear_profile import LINES
+        angles (deg); gathered on every rank, sorted by distance from the pole (rounded
+        to 1e-12 in), then x, then y. ``line``: ``"axis"``, the blank's x axis, or
+        ``"diagonal"``, the 45° line along the tow through the pole (see
+        :mod:`~..post.shear_profile`; none on a blank with no crossing on either 45° line).
+        A crossing counts when its shell's centroid lies within 0.51 of a cell width of
+        the line and all four of its nodes touch the punch (gap below 1e-3 of a cell
+        width). Collective."""
+        from ..post.shear_profile import line_direction, line_offset
 
-        if line not in LINES:
-            raise ValueError(f"line = {line!r}: must be one of {LINES}")
+        direction = line_direction(line, self._diagonal_sign or 1)
         mesh = self.preform.membrane
         n_local = mesh.topology.index_map(2).size_local
         X, x = cell_node_positions(mesh, self.system.u)
@@ -640,26 +663,25 @@ class Drape:
         on = (g.reshape(-1, 4) < 1e-3 * self.spec.hx).all(axis=1)
         crossing = np.zeros(n_local, bool)
         crossing[self._crossing] = True
-        if line == "axis":
-            off = np.abs(Xc[:, 1])
-        else:
-            off = np.abs(Xc[:, 0] - Xc[:, 1]) / np.sqrt(2.0)
-        sel = on & crossing & (off <= 0.51 * self.spec.hx)
+        sel = on & crossing & (line_offset(Xc, direction) <= 0.51 * self.spec.hx)
+        if line == "diagonal" and self._diagonal_sign is None:
+            sel[:] = False
         xy = np.concatenate(self.comm.allgather(Xc[sel])).reshape(-1, 2)
         s = np.concatenate(self.comm.allgather(np.abs(90.0 - self.angle.x.array[:n_local][sel])))
-        order = np.lexsort((xy[:, 1], xy[:, 0], np.linalg.norm(xy, axis=1)))
+        order = np.lexsort((xy[:, 1], xy[:, 0], np.round(np.linalg.norm(xy, axis=1), 12)))
         return xy[order], s[order]
 
     def shear_profiles(self) -> dict | None:
         """The shear on the punch along both lines of :mod:`~..post.shear_profile`
         against the pin-jointed net on a sphere of the punch's radius:
-        ``{line: {"x", "y", "r", "shear", "pin_jointed"}}`` (undeformed position from the
-        pole and its distance, in; deg; NaN where the net has no value), the same on
-        every rank; None unless the tows cross at 90° (``mesh.fiber_angle`` = 45°), as
-        the net's do. Uses the fiber angle of the last :meth:`measures`. Collective."""
-        from ..post.shear_profile import LINES, net_shear
+        ``{line: {"x", "y", "r", "shear", "pin_jointed", "direction"}}`` (undeformed
+        position from the pole and its distance, in; deg; NaN where the net has no
+        value; the line's unit direction), the same on every rank; None unless the tows
+        cross at 90° (``mesh.fiber_angle`` = 45°), as the net's do. Uses the fiber angle
+        of the last :meth:`measures`. Collective."""
+        from ..post.shear_profile import LINES, line_direction, net_shear
 
-        if not math.isclose(self.spec.fiber_angle, 45.0, rel_tol=0.0, abs_tol=1e-9):
+        if not self._profiled():
             return None
         out = {}
         for line in LINES:
@@ -670,6 +692,7 @@ class Drape:
                 "r": np.linalg.norm(xy, axis=1),
                 "shear": s,
                 "pin_jointed": net_shear(self.case.tools.punch_radius, xy),
+                "direction": line_direction(line, self._diagonal_sign or 1),
             }
         return out
 

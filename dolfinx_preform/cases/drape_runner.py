@@ -212,9 +212,7 @@ def drape_summary(run, outcome, setup_time: float, frames=None) -> dict:
         "symmetry_errors": run.symmetry_errors(),
         # per output level and line (the blank's x axis, its diagonal): the shear on the
         # punch against the pin-jointed net on a sphere of the punch's radius, deg
-        "shear_vs_pin_jointed": comm.bcast(
-            profile_summary(frames) if comm.rank == 0 and frames else [], root=0
-        ),
+        "shear_vs_pin_jointed": _on_rank0(comm, lambda: profile_summary(frames or [])),
         "bending_energy": bending,
         "bending_energy_share": (bending / work) if work > 0 else None,
         "kinetic_energy_share": (last.get("kinetic_energy", 0.0) / work) if work > 0 else None,

@@ -6,9 +6,11 @@ The two lines of the undeformed ±45° blank, through the pole:
 * ``axis``: the blank's x axis (y = W/2). It bisects the tows, so it is the pin-jointed
   net's most sheared line (crossings i = −j of
   :func:`~.theory.pin_jointed_net_on_sphere`);
-* ``diagonal``: the blank's diagonal x − L/2 = y − W/2, along the tow through the pole,
-  one of the net's two generators (crossings j = 0), where the net does not shear at
-  all.
+* ``diagonal``: the 45° line through the pole along the tow through it, one of the net's
+  two generators (crossings j = 0 or i = 0), where the net does not shear at all: on a
+  square blank its diagonal x − L/2 = y − W/2; where the tow through the pole runs the
+  other way (a blank whose pole node carries the other colour, nx/2 + ny/2 odd) the line
+  x − L/2 = −(y − W/2). A blank with no crossing on either line has no diagonal profile.
 
 The run's value is the shear angle (|90° − the angle between the tows|) of each tow
 crossing whose shell lies on the line (centroid within 0.51 of a cell width of it, in the
@@ -16,8 +18,10 @@ undeformed blank) and touches the punch at all four nodes (gap below 1e-3 of a c
 width), against its undeformed distance r from the pole. The net's value is taken at the
 crossing's own undeformed position (the shells next to the pole lie on both lines), by
 bilinear interpolation between the net's crossings, which sit at
-``NET_SPACING`` · (i e₊ + j e₋) in the undeformed plane: a net much finer than the tows,
-so the reference is the continuous fishnet's, not one tied to the mesh.
+spacing · (i e₊ + j e₋) in the undeformed plane, spacing = radius / ``NET_DIVISIONS``
+(0.05 in on the thesis punch, against the tows' 0.236 in): a net much finer than the
+tows, so the reference is the continuous fishnet's, not one tied to the mesh (its shear
+depends on r / radius only, so its cost does not grow with the punch).
 
 Only for tows that cross at 90° (``mesh.fiber_angle`` = 45°), as the net does; other
 blanks get no profile. Units: in, degrees.
@@ -29,6 +33,7 @@ import csv
 import functools
 import math
 import os
+import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -38,9 +43,11 @@ from .theory import pin_jointed_net_on_sphere
 
 __all__ = [
     "LINES",
-    "NET_SPACING",
+    "NET_DIVISIONS",
     "PROFILE_COLUMNS",
     "PROFILE_FILE",
+    "line_direction",
+    "line_offset",
     "net_shear",
     "plot_profiles",
     "profile_summary",
@@ -49,23 +56,40 @@ __all__ = [
 
 #: The two lines through the pole (see the module's docstring).
 LINES = ("axis", "diagonal")
-#: Spacing of the reference net's crossings, in (a fortieth of the punch radius at the
-#: most: the thesis punch's net has 0.05 in, against the tows' 0.236 in).
-NET_SPACING = 0.05
+#: The reference net's crossings are radius / NET_DIVISIONS apart (0.05 in on the thesis
+#: punch).
+NET_DIVISIONS = 40
 #: ``DIR/shear_profile.csv``: one row per crossing on a line at each output level.
 PROFILE_FILE = "shear_profile.csv"
 PROFILE_COLUMNS = ["penetration", "line", "x", "y", "r", "shear", "pin_jointed"]
+
+
+def line_direction(line: str, diagonal_sign: int = 1) -> tuple[float, float]:
+    """The unit direction of ``line`` in the blank's plane: (1, 0) for ``"axis"``,
+    (±1, 1)/√2 for ``"diagonal"`` (the sign of the tow through the pole)."""
+    if line not in LINES:
+        raise ValueError(f"line = {line!r}: must be one of {LINES}")
+    if line == "axis":
+        return (1.0, 0.0)
+    return (math.copysign(math.sqrt(0.5), diagonal_sign), math.sqrt(0.5))
+
+
+def line_offset(xy, direction) -> np.ndarray:
+    """Distance (in) of the points ``xy`` ((m, 2), from the pole) from the line through
+    the pole along the unit ``direction``."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    return np.abs(xy[:, 0] * direction[1] - xy[:, 1] * direction[0])
 
 
 @functools.lru_cache(maxsize=4)
 def _net_field(radius: float):
     """The pin-jointed net's shear (deg) on a sphere of ``radius`` (in) as an interpolant
     over the net's crossing indices (i, j): bilinear, NaN where a corner is undefined or
-    outside the net. Returns (interpolant, spacing)."""
+    outside the net. Returns (interpolant, spacing). About 0.6 s the first time."""
     from scipy.interpolate import RegularGridInterpolator
 
-    a = min(NET_SPACING, radius / 40.0)
-    n = math.ceil(0.5 * math.pi * radius / a) + 1  # to the equator along a generator
+    a = radius / NET_DIVISIONS
+    n = math.ceil(0.5 * math.pi * NET_DIVISIONS) + 1  # to the equator along a generator
     ij, _P, shear = pin_jointed_net_on_sphere(radius, a, n)
     grid = np.full((2 * n + 1, 2 * n + 1), np.nan)
     grid[ij[:, 0] + n, ij[:, 1] + n] = shear
@@ -91,22 +115,28 @@ def write_profiles(path: Path, frames: Sequence[Mapping]) -> Path | None:
     """``shear_profile.csv`` from the frames' ``shear_profiles`` (rank 0 only): columns
     :data:`PROFILE_COLUMNS` (penetration, the line, the crossing's undeformed x and y
     from the pole and its distance r, in; the run's and the net's shear, deg). Written
-    through a temporary file; None (and nothing written) when no frame has a profile."""
+    atomically (a temporary file, fsync'ed, renamed); None (and nothing written) when no
+    frame has a profile."""
     if not any(f.get("shear_profiles") for f in frames):
         return None
     keys = PROFILE_COLUMNS[2:]
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(PROFILE_COLUMNS)
-        for f in frames:
-            for line, prof in (f.get("shear_profiles") or {}).items():
-                for values in zip(*(prof[k] for k in keys), strict=True):
-                    w.writerow(
-                        [repr(float(f["penetration"])), line, *map(repr, map(float, values))]
-                    )
-    os.replace(tmp, path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".shear_profile-", suffix=".csv")
+    try:
+        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(PROFILE_COLUMNS)
+            for f in frames:
+                for line, prof in (f.get("shear_profiles") or {}).items():
+                    for values in zip(*(prof[k] for k in keys), strict=True):
+                        row = [float(f["penetration"]), line, *map(float, values)]
+                        w.writerow([v if isinstance(v, str) else repr(v) for v in row])
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return path
 
 
@@ -138,9 +168,10 @@ def profile_summary(frames: Sequence[Mapping]) -> list[dict]:
 
 
 def plot_profiles(frames: Sequence[Mapping], radius: float, path: Path, title: str = ""):
-    """``shear_profile.png``: one panel per line, the run's crossings at each output
-    level (markers) and the pin-jointed net (line) against r; None when no frame has a
-    profile."""
+    """``shear_profile.png``: one panel per line against r, the run's crossings at each
+    output level (filled markers), the pin-jointed net at each of them (open markers,
+    the values compared) and along the line itself (dashed; the crossings lie up to half
+    a cell off it); None when no frame has a profile."""
     frames = [f for f in frames if f.get("shear_profiles")]
     if not frames:
         return None
@@ -158,17 +189,22 @@ def plot_profiles(frames: Sequence[Mapping], radius: float, path: Path, title: s
     )
     r_max = max(r_max, 0.25) * 1.1
     for ax, line in zip(axes, LINES, strict=True):
+        direction = next(
+            (f["shear_profiles"][line].get("direction") for f in frames), None
+        ) or line_direction(line)
         rn = np.linspace(0.0, r_max, 200)
-        unit = (1.0, 0.0) if line == "axis" else (math.sqrt(0.5), math.sqrt(0.5))
-        ax.plot(rn, net_shear(radius, np.outer(rn, unit)), "k--", lw=1, label="pin-jointed net")
+        net = net_shear(radius, np.outer(rn, direction))
+        ax.plot(rn, net, "k--", lw=1, label="pin-jointed net on the line")
         for k, f in enumerate(frames):
-            prof = f["shear_profiles"][line]
+            prof, colour = f["shear_profiles"][line], f"C{k % 10}"
             label = f"{f['penetration']:g} in"
-            ax.plot(prof["r"], prof["shear"], "o", ms=3.5, color=f"C{k % 10}", label=label)
+            ax.plot(prof["r"], prof["shear"], "o", ms=4, color=colour, label=label)
+            ax.plot(prof["r"], prof["pin_jointed"], "o", ms=7, mfc="none", color=colour)
         what = "x axis (between the tows)" if line == "axis" else "diagonal (along a tow)"
         ax.set_title(f"on the punch, along the blank's {what}", fontsize=9)
         ax.set_xlabel("undeformed distance from the pole (in)")
         ax.grid(alpha=0.3)
+    axes[0].plot([], [], "o", ms=7, mfc="none", color="grey", label="the net at each crossing")
     axes[0].set_ylabel("shear angle (deg)")
     axes[0].legend(fontsize=8)
     fig.suptitle(title, fontsize=9)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from dolfinx_preform import compat
 from dolfinx_preform.cases.drape import HISTORY_COLUMNS, Drape
 from dolfinx_preform.cases.registry import resolve_case
 from dolfinx_preform.cli import main
@@ -179,9 +180,9 @@ def test_the_drape_reports_its_shear_on_the_punch_against_the_pin_jointed_net(sh
         for k in range(len(s)):  # the image (−x, −y) of each crossing is on the line too
             (image,) = np.flatnonzero((p == -p[k]).all(axis=1))
             assert s[image] == pytest.approx(s[k], abs=1e-9)
-    # on the punch the blank follows the net: measured here 0.44 and 0.50° below it at
-    # r = 0.40 and 0.64 in (and within 0.22° up to 11° of shear on the thesis mesh at
-    # 2.25 in, README); 1° is the bound of this coarse mesh
+    # on the punch the blank follows the net: measured here 0.32 and 0.50° below it at
+    # r = 0.40 and 0.64 in (0.44° at 0.40 in at 0.5 in; within 0.32° up to 11° of shear
+    # on the thesis mesh to 2.25 in, README); 1° is the bound of this coarse mesh
     np.testing.assert_allclose(num["shear"][axis], num["pin_jointed"][axis], atol=1.0)
     summary = json.loads((out / "summary.json").read_text())
     keys = ("x", "y", "r", "shear", "pin_jointed")
@@ -201,6 +202,26 @@ def test_the_drape_reports_its_shear_on_the_punch_against_the_pin_jointed_net(sh
         sel = last & (d["line"] == line)
         np.testing.assert_allclose(own[line]["x"], num["x"][sel], rtol=0, atol=1e-12)
         np.testing.assert_allclose(own[line]["shear"], num["shear"][sel], rtol=1e-7, atol=1e-9)
+
+
+def test_the_diagonal_profile_follows_the_tow_through_the_pole():
+    """The diagonal profile runs along the tow through the pole: x = y on the square
+    blank, x = −y on an 8 × 7.5 in blank at cell 1/4 in, whose pole node carries the
+    other colour (nx/2 + ny/2 = 31 odd); the crossings lie on it there, and a blank whose
+    tows do not cross at 90° gets no profile."""
+    from dolfinx_preform.post.shear_profile import line_direction, line_offset
+
+    for width, sign in (("8.0", 1), ("7.5", -1)):
+        case = _case(**{"mesh.cell": "0.25", "mesh.width": width, **FREE})
+        run = Drape(case, MPI.COMM_WORLD)
+        assert run._diagonal_sign == sign, width
+        mesh = run.preform.membrane
+        n = mesh.topology.index_map(2).size_local
+        X = mesh.geometry.x[compat.geometry_dofmap(mesh)].mean(axis=1)[:n, :2] - run.center
+        on = line_offset(X[run._crossing], line_direction("diagonal", sign)) < 1e-9
+        assert MPI.COMM_WORLD.allreduce(int(on.sum())) >= 8, width  # the check can fail
+    skew = Drape(_case(**{"mesh.fiber_angle": ATAN_HALF, **FREE}), MPI.COMM_WORLD)
+    assert skew.shear_profiles() is None
 
 
 def test_restart_of_a_drape_without_a_checkpoint_is_refused(shared_tmp):

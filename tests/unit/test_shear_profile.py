@@ -11,8 +11,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from dolfinx_preform.post.shear_profile import (
-    NET_SPACING,
+    NET_DIVISIONS,
     PROFILE_COLUMNS,
+    line_direction,
+    line_offset,
     net_shear,
     plot_profiles,
     profile_summary,
@@ -26,11 +28,12 @@ R = 2.0  # the thesis punch, in
 def test_the_net_is_read_at_its_own_crossings():
     """At the net's crossings the interpolant returns the net's own shear: crossing
     (i, j) sits at spacing · (i e₊ + j e₋), e± = (±1, 1)/√2."""
-    ij, _P, shear = pin_jointed_net_on_sphere(R, NET_SPACING, 40)
+    spacing = R / NET_DIVISIONS
+    ij, _P, shear = pin_jointed_net_on_sphere(R, spacing, 40)
     ok = np.isfinite(shear) & (np.abs(ij).max(axis=1) <= 30)
     ij, shear = ij[ok], shear[ok]
     e_plus, e_minus = np.array([1.0, 1.0]) / math.sqrt(2), np.array([-1.0, 1.0]) / math.sqrt(2)
-    xy = NET_SPACING * (ij[:, :1] * e_plus + ij[:, 1:] * e_minus)
+    xy = spacing * (ij[:, :1] * e_plus + ij[:, 1:] * e_minus)
     np.testing.assert_allclose(net_shear(R, xy), shear, rtol=1e-12, atol=1e-12)
     assert shear.max() > 5.0  # the check can fail: the net does shear off its generators
 
@@ -58,6 +61,26 @@ def test_the_net_has_no_value_past_its_reach():
     assert np.isfinite(net_shear(R, [(1.0, 0.0)])).all()
 
 
+def test_the_net_depends_on_the_distance_over_the_radius_only():
+    """A punch twice as large shears its net at twice the distance as the thesis punch
+    at the distance: the net's spacing scales with the radius, so its cost stays put."""
+    xy = np.array([[0.3, 0.1], [0.9, -0.2], [1.2, 0.0]])
+    np.testing.assert_allclose(net_shear(2 * R, 2 * xy), net_shear(R, xy), rtol=1e-12)
+
+
+def test_the_lines_and_their_offsets():
+    assert line_direction("axis") == (1.0, 0.0)
+    d_plus, d_minus = line_direction("diagonal"), line_direction("diagonal", -1)
+    assert d_plus == pytest.approx((math.sqrt(0.5), math.sqrt(0.5)))
+    assert d_minus == pytest.approx((-math.sqrt(0.5), math.sqrt(0.5)))
+    xy = np.array([[1.0, 1.0], [1.0, -1.0], [2.0, 0.5]])
+    np.testing.assert_allclose(line_offset(xy, (1.0, 0.0)), [1.0, 1.0, 0.5])
+    np.testing.assert_allclose(line_offset(xy, d_plus), [0.0, math.sqrt(2), 1.5 / math.sqrt(2)])
+    np.testing.assert_allclose(line_offset(xy, d_minus), [math.sqrt(2), 0.0, 2.5 / math.sqrt(2)])
+    with pytest.raises(ValueError, match="line"):
+        line_direction("meridian")
+
+
 def _frames():
     prof = {
         "x": np.array([0.5, 1.0]),
@@ -82,7 +105,7 @@ def test_the_csv_holds_every_crossing_of_every_level(tmp_path):
         ["0.5", "axis", "0.5", "0.0", "0.5", "1.0", "2.0"],
         ["0.5", "axis", "1.0", "0.0", "1.0", "3.0", "7.0"],
     ]
-    assert not list(tmp_path.glob("*.tmp"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["shear_profile.csv"]
 
 
 def test_no_profile_writes_no_file(tmp_path):
