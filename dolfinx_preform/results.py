@@ -46,6 +46,7 @@ __all__ = [
     "json_ready",
     "prepare_run_directory",
     "read_history",
+    "write_bytes_atomic",
     "write_json_atomic",
 ]
 
@@ -441,17 +442,25 @@ def write_json_atomic(path: str | os.PathLike, data: Any, comm) -> None:
 
     def work() -> None:
         text = json.dumps(json_ready(data), indent=2, allow_nan=False) + "\n"
-        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-        try:
-            os.fchmod(fd, 0o644)  # mkstemp makes it 0600: a summary is for everyone to read
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, p)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        _fsync_dir(p.parent)
+        write_bytes_atomic(p, text.encode("utf-8"))
 
     _on_rank0(comm, work)
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` whole or not at all (this process only): a temporary
+    file beside it, fsync'ed, renamed over it, the directory fsync'ed; readable by all
+    (mode 0644: mkstemp's own is 0600). The temporary file is removed on any error."""
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o644)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_dir(p.parent)

@@ -690,7 +690,7 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
         prepare_run_directory,
     )
     from .drape_explicit_restart import ExplicitDrapeCheckpointer, restore_explicit_drape
-    from .drape_runner import _gather_cells, drape_summary, write_results
+    from .drape_runner import add_frame, drape_summary, write_results
     from .explicit_run import ENERGY_FILE
 
     resume_from = None
@@ -744,10 +744,7 @@ def run_drape_explicit(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False,
                 shear.x.scatter_forward()
                 if writer is not None:
                     writer.write(row["penetration"])
-                frame = _gather_cells(run, shear.x.array, run.wrinkling_field())
-                if frame is not None:
-                    frame["penetration"] = row["penetration"]
-                    frames.append(frame)
+                add_frame(run, shear, row["penetration"], frames)
             if on_step is not None:
                 on_step(row, milestone, None)
 

@@ -43,7 +43,7 @@ from ..results import (
 from ..solver.lifetime import release_run
 from .runner import UNITS
 
-__all__ = ["drape_summary", "run_drape", "write_results"]
+__all__ = ["add_frame", "drape_summary", "run_drape", "write_results"]
 
 
 def _gather_cells(run, values, wrinkling=None):
@@ -73,6 +73,16 @@ def _gather_cells(run, values, wrinkling=None):
         frame["wrinkling"] = np.concatenate([p[4] for p in parts])[order]
     frame["shear_profiles"] = profiles
     return frame
+
+
+def add_frame(run, shear, penetration: float, frames: list) -> None:
+    """The state at an output level (:func:`_gather_cells` of ``shear``, the shear angle
+    per cell, with the wrinkling field and the shear profiles) appended to rank 0's
+    ``frames``. Collective."""
+    frame = _gather_cells(run, shear.x.array, run.wrinkling_field())
+    if frame is not None:
+        frame["penetration"] = penetration
+        frames.append(frame)
 
 
 def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=None):
@@ -134,10 +144,7 @@ def run_drape(case, out, comm=MPI.COMM_WORLD, *, restart: bool = False, on_step=
             if due and writer is not None:
                 writer.write(row["penetration"])
             if milestone:  # the pictures' and levels.npz's state at the output level
-                frame = _gather_cells(run, shear.x.array, run.wrinkling_field())
-                if frame is not None:
-                    frame["penetration"] = row["penetration"]
-                    frames.append(frame)
+                add_frame(run, shear, row["penetration"], frames)
             if on_step is not None:
                 on_step(row, milestone, newton)
 

@@ -15,13 +15,19 @@ of the run (inch, lbf, s, psi; elongation as a fraction of L).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 from ..checkpoint import LoopState, check_same_case, find_checkpoint, read_meta, restore
 from ..config import case_to_dict
-from ..results import HISTORY_FILE, SUMMARY_FILE, _cell, _csv_line, _fsync_dir, _on_rank0
+from ..results import (
+    HISTORY_FILE,
+    SUMMARY_FILE,
+    _cell,
+    _csv_line,
+    _fsync_dir,
+    _on_rank0,
+    write_bytes_atomic,
+)
 
 __all__ = ["check_restart", "reset_history", "resume_run"]
 
@@ -39,18 +45,7 @@ def _rewrite_history(path: Path, columns, rows) -> None:
     for r in rows:
         vals = {c: (math.nan if r.get(c) is None else r[c]) for c in columns}
         lines.append(_csv_line([_cell(c, vals[c]) for c in columns]))
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.fchmod(fd, 0o644)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(b"".join(lines))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
+    write_bytes_atomic(path, b"".join(lines))
 
 
 def reset_history(run_dir, columns, rows: list[dict], comm, extra: dict | None = None) -> None:

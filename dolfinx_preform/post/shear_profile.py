@@ -31,14 +31,14 @@ from __future__ import annotations
 
 import csv
 import functools
+import io
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from ..results import write_bytes_atomic
 from .theory import pin_jointed_net_on_sphere
 
 __all__ = [
@@ -115,29 +115,20 @@ def write_profiles(path: Path, frames: Sequence[Mapping]) -> Path | None:
     """``shear_profile.csv`` from the frames' ``shear_profiles`` (rank 0 only): columns
     :data:`PROFILE_COLUMNS` (penetration, the line, the crossing's undeformed x and y
     from the pole and its distance r, in; the run's and the net's shear, deg). Written
-    atomically (a temporary file, fsync'ed, renamed); None (and nothing written) when no
-    frame has a profile."""
+    whole or not at all (:func:`~..results.write_bytes_atomic`); None (and nothing
+    written) when no frame has a profile."""
     if not any(f.get("shear_profiles") for f in frames):
         return None
     keys = PROFILE_COLUMNS[2:]
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".shear_profile-", suffix=".csv")
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(PROFILE_COLUMNS)
-            for f in frames:
-                for line, prof in (f.get("shear_profiles") or {}).items():
-                    for values in zip(*(prof[k] for k in keys), strict=True):
-                        row = [float(f["penetration"]), line, *map(float, values)]
-                        w.writerow([v if isinstance(v, str) else repr(v) for v in row])
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(PROFILE_COLUMNS)
+    for f in frames:
+        for line, prof in (f.get("shear_profiles") or {}).items():
+            for values in zip(*(prof[k] for k in keys), strict=True):
+                w.writerow([repr(float(f["penetration"])), line, *map(repr, map(float, values))])
+    write_bytes_atomic(path, buf.getvalue().encode("utf-8"))
+    return Path(path)
 
 
 def profile_summary(frames: Sequence[Mapping]) -> list[dict]:

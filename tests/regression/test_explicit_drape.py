@@ -21,6 +21,7 @@ from dolfinx_preform.cases.drape import HISTORY_COLUMNS, Drape
 from dolfinx_preform.cases.drape_explicit import DRAPE_ENERGY_COLUMNS, ExplicitDrape
 from dolfinx_preform.cli import main
 from dolfinx_preform.config import load_case
+from dolfinx_preform.post.shear_profile import PROFILE_COLUMNS
 from dolfinx_preform.post.wrinkles import read_levels
 from dolfinx_preform.references import ANGLE_TOLERANCE, FORCE_TOLERANCE, REFERENCE_DIR
 from dolfinx_preform.references_drape import (
@@ -158,6 +159,12 @@ def test_preform_run_drape_explicit_writes_its_results(shared_tmp):
     assert (out / "fields").is_dir() and (out / "case.toml").is_file()
     levels = read_levels(out)  # the state at the output levels, as the implicit run's
     assert list(levels["penetration"]) == pytest.approx([0.0025, 0.005])
+    # and the shear profiles' report: at 0.005 in no crossing touches the punch all
+    # round yet, so the CSV is its header and each level's lines count none
+    assert (out / "shear_profile.csv").read_text().splitlines() == [",".join(PROFILE_COLUMNS)]
+    report = summary["shear_vs_pin_jointed"]
+    assert [r["penetration"] for r in report] == pytest.approx([0.0025, 0.005])
+    assert all(r[line]["crossings"] == 0 for r in report for line in ("axis", "diagonal"))
 
 
 def test_explicit_drape_can_enforce_the_quasi_static_check(shared_tmp):
