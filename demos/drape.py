@@ -21,7 +21,7 @@
 # use the case file `demos/drape_clamped.toml` (the README's faster thesis command): the
 # drape's defaults take the brief's frictionless holder literally, and on the thesis mesh
 # that holder lets the blank's edge into the opening at 1.757 in with the default elements
-# (README, "The thesis case as given").
+# (docs/drape.md, "The thesis case as given").
 
 # %%
 import contextlib

@@ -1227,7 +1227,7 @@ class DrapeCase(_Model):
         if "impose_symmetry" not in self.solver.model_fields_set:
             # the default: the symmetric branch wherever it exists (the frictionless holder
             # leaves the blank's in-plane rotation free, and the flat net's first steps
-            # break the symmetry in rounding without it; README "The thesis case as given")
+            # break the symmetry in rounding without it; docs/drape.md, "The thesis case as given")
             mirrored = self.mesh.length == self.mesh.width and self.mesh.fiber_angle == 45.0
             auto = mirrored and self.solver.method == "implicit"
             if self.solver.impose_symmetry != auto:

@@ -37,7 +37,7 @@ How the implicit drape gets through (what the trials of issue 4 lacked):
   also holds the whole blank to the two diagonal mirrors (``solver.impose_symmetry``,
   below; since session 17): on the thesis mesh the frictionless holder's run fails at
   0.363 in without it and reaches the edge's entry into the opening at 1.757 in with it
-  (README, "The thesis case as given"). The figures below were measured before then:
+  (docs/drape.md, "The thesis case as given"). The figures below were measured before then:
   free runs, unless they say the symmetry was imposed ("tied").
 
 **The holder's margin.** A frictionless holder lets the punch draw the blank in, and
@@ -93,7 +93,7 @@ so the answer converges as the load steps shrink: measured on the clamped run at
 at 0.25 in, 1.4 % at 0.5 in (``benchmarks/friction_steps.py``). Until session 8 it was
 regularised on the step's slip with a fixed length (1e-3 in), and a sliding node's
 friction fell as its slip per step fell below that: the same runs gave 0.145 down to
-0.071 lbf at 1.0 in. Every friction figure of this docstring and the README measured
+0.071 lbf at 1.0 in. Every friction figure of this docstring and of docs/drape.md measured
 before then (the paragraphs above) comes from that law, at the steps those runs took.
 The default v_ε = 0.02 in/s (2 % of the punch speed) is the smallest of 0.001, 0.01,
 0.02, 0.03, 0.05 in/s with which that run gets past the edge's slip at 2.1 in; slower
@@ -107,7 +107,7 @@ left). On the thesis mesh (0.05 psi, tied, going on past the opening) the run re
 2.5 in exactly symmetric, with the punch force at 2.25 in 0.394 lbf (0.151 before), the
 edge into the opening at 2.44 in, and the flank still wrinkled (indicator 37.6°, crests
 1.03 in apart and 0.045 in high at 2.25 in); free, it fails at 2.439 in, 4.5 % off the
-diagonal mirror (the README has the table).
+diagonal mirror (docs/drape.md has the table).
 
 **Stick-slip friction** (session 9, ``tools.friction_law = "stick_slip"``, the default):
 the slip-rate law has no memory, so a node held below μ N creeps, and its stick stiffness
@@ -125,7 +125,7 @@ compression end 7.5 % off (symmetric to 1e-14 before).
 **Following the symmetric branch.** ``solver.impose_symmetry`` holds every node pair
 the two diagonal mirrors swap to u(g X) = g u(X), so the run keeps the exact symmetries
 where the free one bifurcates; whether that branch is the one a real blank takes is
-then a separate question (the README compares the two). By default
+then a separate question (docs/drape.md compares the two). By default
 (``solver.symmetry_method = "eliminate"``) Newton solves for the symmetric displacements
 only, u = S ũ (:class:`~..solver.reduction.Reduction`: a quarter of the unknowns, with
 the centre's in-plane dofs and the diagonal node's u_x = u_y built in), on the

@@ -30,7 +30,7 @@ uses the first ranking whose representative cells the ranks share the most evenl
 may be chosen, which changes the sums' rounding). At two ranks the thesis mesh is cut
 at x = 4.08 in: the first quarter (left of the centre, ranked by x) lies on one rank,
 which then assembled alone while the other waited; the quarter above the centre is
-cut in two, 300 and 300 cells (README, "Two ranks share the quarter"). Units: none.
+cut in two, 300 and 300 cells (docs/drape.md, "Two ranks share the quarter"). Units: none.
 """
 
 from __future__ import annotations

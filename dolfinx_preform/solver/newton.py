@@ -118,7 +118,7 @@ LINEAR_SOLVERS: dict[str, dict[str, object]] = {
 #: factorisation): on the thesis drape's reduced tangent at 2.0 in (1825 unknowns) a
 #: factorisation and solve take 2.80 against 3.56 ms, the solve's relative residual
 #: 9.6e-10 against 1.1e-9 (benchmarks/reduced_lu.py); the faster thesis command to
-#: 2.0 in takes 2146 against 2141 iterations in 20.1 against 22.2 s (README, "Session
+#: 2.0 in takes 2146 against 2141 iterations in 20.1 against 22.2 s (docs/drape.md, "Session
 #: 20"). The implicit drape's defaults use this preset too (the symmetry eliminated).
 REDUCED_MUMPS: dict[str, object] = {
     "pc_type": "redundant",

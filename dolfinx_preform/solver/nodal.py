@@ -180,7 +180,7 @@ class PenaltyContact(_Term):
             touch (0: the kinked ⟨p⟩). The kink makes Newton cycle: on the thesis drape,
             4–8 nodes at the holder's rounded rim went in and out of contact from one
             iteration to the next in the stalled attempts; with δ = 9e-5 in the thesis
-            command took 5516 instead of 8045 iterations (README, "The Jacobian through
+            command took 5516 instead of 8045 iterations (docs/drape.md, "The Jacobian through
             DOLFINx's CSR, and a rounded penalty").
     """
 
