@@ -245,7 +245,8 @@ def test_a_step_limiter_sees_the_full_iterate_and_update_of_a_reduced_newton(com
 
 def test_the_reduced_tangent_s_product_is_petsc_s_default_to_the_bit():
     """The reduced tangent Sᵀ J S is made by PETSc's ``rap`` algorithm on one rank
-    (``newton._ptap``; its speed is measured in the README, not here): on a random sparse
+    (``newton._ptap``; its speed is measured in docs/drape.md, "The
+    reduced tangent's product, serially", not here): on a random sparse
     J and an S with one to three entries a row (as on the mirror lines, 1/√2 and such)
     it has PETSc's default product's pattern and values to the bit, on first creation
     and repeated into the same matrix, and the global option it sets is gone afterwards,

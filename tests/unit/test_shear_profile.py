@@ -106,6 +106,8 @@ def test_the_csv_holds_every_crossing_of_every_level(tmp_path):
         ["0.5", "axis", "1.0", "0.0", "1.0", "3.0", "7.0"],
     ]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["shear_profile.csv"]
+    assert b"\r" not in path.read_bytes()  # "\n" line ends, as history.csv's
+    assert path.stat().st_mode & 0o777 == 0o644  # readable by all, as summary.json
 
 
 def test_no_profile_writes_no_file(tmp_path):
