@@ -336,9 +336,9 @@ class Study:
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(header or ["member", *self.keys, "status"])
         w.writerows(rows)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(buf.getvalue())
-        os.replace(tmp, path)
+        from .results import write_bytes_atomic
+
+        write_bytes_atomic(path, buf.getvalue().encode("utf-8"))
 
 
 def _plain_cell(v: Any) -> str:

@@ -20,13 +20,14 @@ elongation             () load level of the state, fraction of L
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from .. import tags
+from ..results import write_bytes_atomic
 
 __all__ = ["FINAL_STATE_FILE", "read_final_state", "write_final_state"]
 
@@ -87,16 +88,9 @@ def write_final_state(run, path: str | os.PathLike, elongation: float) -> None:
     if run.preform.membrane.comm.rank != 0:
         return
     data = _assemble(parts, elongation)
-    p = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=".tmp.npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, **data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    buf = io.BytesIO()
+    np.savez(buf, **data)
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def read_final_state(path: str | os.PathLike) -> dict[str, np.ndarray]:
