@@ -647,10 +647,10 @@ class Drape:
         angles (deg); gathered on every rank, sorted by distance from the pole (rounded
         to 1e-12 in), then x, then y. ``line``: ``"axis"``, the blank's x axis, or
         ``"diagonal"``, the 45° line along the tow through the pole (see
-        :mod:`~..post.shear_profile`; none on a blank with no crossing on either 45° line).
-        A crossing counts when its shell's centroid lies within 0.51 of a cell width of
-        the line and all four of its nodes touch the punch (gap below 1e-3 of a cell
-        width). Collective."""
+        :mod:`~..post.shear_profile`; none on a blank with no crossing on either 45° line),
+        or ``"all"``, every crossing on the punch. A crossing counts when all four of its
+        shell's nodes touch the punch (gap below 1e-3 of a cell width) and, on a line,
+        its centroid lies within 0.51 of a cell width of it. Collective."""
         from ..post.shear_profile import line_direction, line_offset
 
         direction = line_direction(line, self._diagonal_sign or 1)
@@ -663,7 +663,9 @@ class Drape:
         on = (g.reshape(-1, 4) < 1e-3 * self.spec.hx).all(axis=1)
         crossing = np.zeros(n_local, bool)
         crossing[self._crossing] = True
-        sel = on & crossing & (line_offset(Xc, direction) <= 0.51 * self.spec.hx)
+        sel = on & crossing
+        if direction is not None:
+            sel &= line_offset(Xc, direction) <= 0.51 * self.spec.hx
         if line == "diagonal" and self._diagonal_sign is None:
             sel[:] = False
         xy = np.concatenate(self.comm.allgather(Xc[sel])).reshape(-1, 2)
@@ -672,8 +674,9 @@ class Drape:
         return xy[order], s[order]
 
     def shear_profiles(self) -> dict | None:
-        """The shear on the punch along both lines of :mod:`~..post.shear_profile`
-        against the pin-jointed net on a sphere of the punch's radius:
+        """The shear on the punch along both lines of :mod:`~..post.shear_profile`, and
+        at every crossing on it (``"all"``), against the pin-jointed net on a sphere of
+        the punch's radius:
         ``{line: {"x", "y", "r", "shear", "pin_jointed", "direction"}}`` (undeformed
         position from the pole and its distance, in; deg; NaN where the net has no
         value; the line's unit direction), the same on every rank; None unless the tows

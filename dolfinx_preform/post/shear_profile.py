@@ -12,6 +12,8 @@ The two lines of the undeformed ±45° blank, through the pole:
   other way (a blank whose pole node carries the other colour, nx/2 + ny/2 odd) the line
   x − L/2 = −(y − W/2). A blank with no crossing on either line has no diagonal profile.
 
+And ``all``: every crossing on the punch, wherever it is, for the whole contact patch.
+
 The run's value is the shear angle (|90° − the angle between the tows|) of each tow
 crossing whose shell lies on the line (centroid within 0.51 of a cell width of it, in the
 undeformed blank) and touches the punch at all four nodes (gap below 1e-3 of a cell
@@ -54,8 +56,9 @@ __all__ = [
     "write_profiles",
 ]
 
-#: The two lines through the pole (see the module's docstring).
-LINES = ("axis", "diagonal")
+#: The two lines through the pole (see the module's docstring), and ``"all"``: every
+#: crossing on the punch.
+LINES = ("axis", "diagonal", "all")
 #: The reference net's crossings are radius / NET_DIVISIONS apart (0.05 in on the thesis
 #: punch).
 NET_DIVISIONS = 40
@@ -64,11 +67,14 @@ PROFILE_FILE = "shear_profile.csv"
 PROFILE_COLUMNS = ["penetration", "line", "x", "y", "r", "shear", "pin_jointed"]
 
 
-def line_direction(line: str, diagonal_sign: int = 1) -> tuple[float, float]:
+def line_direction(line: str, diagonal_sign: int = 1) -> tuple[float, float] | None:
     """The unit direction of ``line`` in the blank's plane: (1, 0) for ``"axis"``,
-    (±1, 1)/√2 for ``"diagonal"`` (the sign of the tow through the pole)."""
+    (±1, 1)/√2 for ``"diagonal"`` (the sign of the tow through the pole), None for
+    ``"all"``."""
     if line not in LINES:
         raise ValueError(f"line = {line!r}: must be one of {LINES}")
+    if line == "all":
+        return None
     if line == "axis":
         return (1.0, 0.0)
     return (math.copysign(math.sqrt(0.5), diagonal_sign), math.sqrt(0.5))
@@ -159,10 +165,11 @@ def profile_summary(frames: Sequence[Mapping]) -> list[dict]:
 
 
 def plot_profiles(frames: Sequence[Mapping], radius: float, path: Path, title: str = ""):
-    """``shear_profile.png``: one panel per line against r, the run's crossings at each
-    output level (filled markers), the pin-jointed net at each of them (open markers,
-    the values compared) and along the line itself (dashed; the crossings lie up to half
-    a cell off it); None when no frame has a profile."""
+    """``shear_profile.png``: one panel per line (and one for every crossing on the
+    punch) against r, the run's crossings at each output level (filled markers), the
+    pin-jointed net at each of them (open markers, the values compared) and along the
+    line itself (dashed; the crossings lie up to half a cell off it); None when no frame
+    has a profile."""
     frames = [f for f in frames if f.get("shear_profiles")]
     if not frames:
         return None
@@ -173,26 +180,32 @@ def plot_profiles(frames: Sequence[Mapping], radius: float, path: Path, title: s
 
     from .drape_plots import _save
 
-    fig, axes = plt.subplots(1, len(LINES), figsize=(11, 4.2), sharey=True)
+    lines = [ln for ln in LINES if ln in frames[0]["shear_profiles"]]
+    fig, axes = plt.subplots(1, len(lines), figsize=(5.5 * len(lines), 4.2), sharey=True)
+    axes = np.atleast_1d(axes)
     r_max = max(
-        (max(f["shear_profiles"][ln]["r"], default=0.0) for f in frames for ln in LINES),
+        (max(f["shear_profiles"][ln]["r"], default=0.0) for f in frames for ln in lines),
         default=0.0,
     )
     r_max = max(r_max, 0.25) * 1.1
-    for ax, line in zip(axes, LINES, strict=True):
-        direction = next(
-            (f["shear_profiles"][line].get("direction") for f in frames), None
-        ) or line_direction(line)
-        rn = np.linspace(0.0, r_max, 200)
-        net = net_shear(radius, np.outer(rn, direction))
-        ax.plot(rn, net, "k--", lw=1, label="pin-jointed net on the line")
+    titles = {
+        "axis": "along the blank's x axis (between the tows)",
+        "diagonal": "along the blank's diagonal (along a tow)",
+        "all": "every crossing",
+    }
+    for ax, line in zip(axes, lines, strict=True):
+        direction = next((f["shear_profiles"][line].get("direction") for f in frames), None)
+        if line != "all":
+            direction = direction or line_direction(line)
+            rn = np.linspace(0.0, r_max, 200)
+            net = net_shear(radius, np.outer(rn, direction))
+            ax.plot(rn, net, "k--", lw=1, label="pin-jointed net on the line")
         for k, f in enumerate(frames):
             prof, colour = f["shear_profiles"][line], f"C{k % 10}"
             label = f"{f['penetration']:g} in"
             ax.plot(prof["r"], prof["shear"], "o", ms=4, color=colour, label=label)
             ax.plot(prof["r"], prof["pin_jointed"], "o", ms=7, mfc="none", color=colour)
-        what = "x axis (between the tows)" if line == "axis" else "diagonal (along a tow)"
-        ax.set_title(f"on the punch, along the blank's {what}", fontsize=9)
+        ax.set_title(f"on the punch, {titles[line]}", fontsize=9)
         ax.set_xlabel("undeformed distance from the pole (in)")
         ax.grid(alpha=0.3)
     axes[0].plot([], [], "o", ms=7, mfc="none", color="grey", label="the net at each crossing")

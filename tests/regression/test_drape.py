@@ -149,9 +149,14 @@ PROFILED = [
 def test_the_drape_reports_its_shear_on_the_punch_against_the_pin_jointed_net(shared_tmp):
     """``shear_profile.csv`` (and ``.png``, and ``summary.json``'s
     ``shear_vs_pin_jointed``): the crossings on the punch along the blank's x axis and
-    diagonal at each output level, against the pin-jointed net on a sphere of the
+    diagonal, and all of them, at each output level, against the pin-jointed net on a sphere of the
     punch's radius; the same at two ranks as serially."""
-    from dolfinx_preform.post.shear_profile import PROFILE_COLUMNS, net_shear, profile_summary
+    from dolfinx_preform.post.shear_profile import (
+        LINES,
+        PROFILE_COLUMNS,
+        net_shear,
+        profile_summary,
+    )
 
     config = REPO / "demos" / "drape_clamped.toml"
     out = shared_tmp / "profiled"
@@ -174,7 +179,7 @@ def test_the_drape_reports_its_shear_on_the_punch_against_the_pin_jointed_net(sh
     # the symmetry is imposed: a crossing on the diagonal is its own mirror image, so its
     # tows stay at 90°; the 180° rotation pairs (x, y) with (−x, −y) at the same shear
     assert np.abs(num["shear"][diagonal]).max() < 1e-9
-    for line in ("axis", "diagonal"):
+    for line in LINES:
         sel = last & (d["line"] == line)
         p, s = np.round(xy[sel], 9), num["shear"][sel]
         for k in range(len(s)):  # the image (−x, −y) of each crossing is on the line too
@@ -184,11 +189,14 @@ def test_the_drape_reports_its_shear_on_the_punch_against_the_pin_jointed_net(sh
     # r = 0.40 and 0.64 in (0.44° at 0.40 in at 0.5 in; within 0.32° up to 11° of shear
     # on the thesis mesh to 2.25 in, README); 1° is the bound of this coarse mesh
     np.testing.assert_allclose(num["shear"][axis], num["pin_jointed"][axis], atol=1.0)
+    # "all" holds every crossing on the punch: those of both lines, and more
+    on_all = {tuple(p) for p in np.round(xy[last & (d["line"] == "all")], 9)}
+    assert {tuple(p) for p in np.round(xy[axis | diagonal], 9)} < on_all
     summary = json.loads((out / "summary.json").read_text())
     keys = ("x", "y", "r", "shear", "pin_jointed")
     frames = []
     for level in (0.5, 1.0):
-        at = {ln: (num["penetration"] == level) & (d["line"] == ln) for ln in ("axis", "diagonal")}
+        at = {ln: (num["penetration"] == level) & (d["line"] == ln) for ln in LINES}
         profiles = {ln: {k: num[k][sel] for k in keys} for ln, sel in at.items()}
         frames.append({"penetration": level, "shear_profiles": profiles})
     assert summary["shear_vs_pin_jointed"] == profile_summary(frames)
@@ -198,7 +206,7 @@ def test_the_drape_reports_its_shear_on_the_punch_against_the_pin_jointed_net(sh
     assert run.run().status == "completed"
     run.measures()
     own = run.shear_profiles()
-    for line in ("axis", "diagonal"):
+    for line in LINES:
         sel = last & (d["line"] == line)
         np.testing.assert_allclose(own[line]["x"], num["x"][sel], rtol=0, atol=1e-12)
         np.testing.assert_allclose(own[line]["shear"], num["shear"][sel], rtol=1e-7, atol=1e-9)

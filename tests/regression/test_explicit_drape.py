@@ -164,7 +164,7 @@ def test_preform_run_drape_explicit_writes_its_results(shared_tmp):
     assert (out / "shear_profile.csv").read_text().splitlines() == [",".join(PROFILE_COLUMNS)]
     report = summary["shear_vs_pin_jointed"]
     assert [r["penetration"] for r in report] == pytest.approx([0.0025, 0.005])
-    assert all(r[line]["crossings"] == 0 for r in report for line in ("axis", "diagonal"))
+    assert all(r[line]["crossings"] == 0 for r in report for line in ("axis", "diagonal", "all"))
 
 
 def test_explicit_drape_can_enforce_the_quasi_static_check(shared_tmp):

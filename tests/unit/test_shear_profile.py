@@ -77,6 +77,7 @@ def test_the_lines_and_their_offsets():
     np.testing.assert_allclose(line_offset(xy, (1.0, 0.0)), [1.0, 1.0, 0.5])
     np.testing.assert_allclose(line_offset(xy, d_plus), [0.0, math.sqrt(2), 1.5 / math.sqrt(2)])
     np.testing.assert_allclose(line_offset(xy, d_minus), [math.sqrt(2), 0.0, 2.5 / math.sqrt(2)])
+    assert line_direction("all") is None  # every crossing on the punch: no line
     with pytest.raises(ValueError, match="line"):
         line_direction("meridian")
 
