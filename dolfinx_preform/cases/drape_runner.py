@@ -275,27 +275,11 @@ def _ke_share(history, case) -> float | None:
 
 
 def _plots(run, outcome, frames, run_dir: Path):
-    from ..post.drape_plots import (
-        plot_drape_curves,
-        plot_shear_map,
-        plot_wrinkling_map,
-        render_drape,
-    )
-    from ..post.shear_profile import plot_profiles
+    from ..post.drape_plots import drape_title, draw_drape_pictures
 
     hist = {k: np.array([r[k] for r in outcome.history]) for k in outcome.history[0]}
-    spec = run.spec
-    title = (
-        f"drape {spec.length:g} × {spec.width:g} in, cell {spec.hx:.4g} in, punch radius "
-        f"{run.case.tools.punch_radius:g} in: {outcome.status}"
-    )
-    plot_drape_curves(hist, run_dir / "curves.png", title=title)
-    if frames:
-        render_drape(frames, run_dir / "drape.png", title=title)
-        plot_shear_map(frames[-1], run_dir / "shear_map.png", title=title)
-        if "wrinkling" in frames[-1]:  # frames restored from older checkpoints have none
-            plot_wrinkling_map(frames[-1], run_dir / "wrinkling_map.png", title=title)
-        plot_profiles(frames, run.case.tools.punch_radius, run_dir / "shear_profile.png", title)
+    title = drape_title(run.case, outcome.status)
+    draw_drape_pictures(hist, frames, run.case.tools.punch_radius, run_dir, title)
 
 
 def _quarter(run) -> int | None:

@@ -77,6 +77,7 @@ CASE_REGISTRY: dict[str, CaseEntry] = {
         runner="dolfinx_preform.cases.runner:run_case",
         case_file="drape.toml",
         title="hemisphere drape of a ±45° checkerboard blank",
+        replot="dolfinx_preform.post.replot:replot_drape",
     ),
 }
 

@@ -9,7 +9,47 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_drape_curves", "plot_shear_map", "plot_wrinkling_map", "render_drape"]
+__all__ = [
+    "drape_title",
+    "draw_drape_pictures",
+    "plot_drape_curves",
+    "plot_shear_map",
+    "plot_wrinkling_map",
+    "render_drape",
+]
+
+
+def drape_title(case, status: str) -> str:
+    """The pictures' title: the blank, its cell, the punch radius and the run's status."""
+    spec = case.mesh.spec()
+    return (
+        f"drape {spec.length:g} × {spec.width:g} in, cell {spec.hx:.4g} in, punch radius "
+        f"{case.tools.punch_radius:g} in: {status}"
+    )
+
+
+def draw_drape_pictures(
+    history: Mapping, frames: Sequence[Mapping], radius: float, out: Path, title: str
+) -> list[Path]:
+    """A drape run's pictures into the directory ``out``: ``curves.png`` from the
+    history (column -> array); from the output levels' ``frames``, ``drape.png`` and
+    ``shear_map.png``, ``wrinkling_map.png`` (frames that carry the field) and
+    ``shear_profile.png`` (frames that carry profiles; ``radius``: the punch's, in).
+    Returns the files written."""
+    from .shear_profile import plot_profiles
+
+    out = Path(out)
+    written = [plot_drape_curves(history, out / "curves.png", title=title)]
+    if frames:
+        written.append(render_drape(frames, out / "drape.png", title=title))
+        written.append(plot_shear_map(frames[-1], out / "shear_map.png", title=title))
+        wr = frames[-1].get("wrinkling")  # frames restored from older checkpoints: none
+        if wr is not None and np.isfinite(np.asarray(wr, float)).any():
+            written.append(plot_wrinkling_map(frames[-1], out / "wrinkling_map.png", title))
+        profile = plot_profiles(frames, radius, out / "shear_profile.png", title)
+        if profile is not None:
+            written.append(profile)
+    return written
 
 
 def render_drape(frames: Sequence[Mapping], path: Path, title: str = "") -> Path:

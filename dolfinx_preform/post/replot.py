@@ -3,7 +3,10 @@
 Reads ``history.csv`` (the converged steps), ``case.toml`` (the geometry and the jamming
 thresholds), ``summary.json`` (the status; a killed run has none) and, when present,
 ``final_state.npz`` (the last converged state), and writes ``force.png``,
-``center_angle.png`` and ``deformed_final.png``. A study directory (``study.toml``)
+``center_angle.png`` and ``deformed_final.png``. A drape run gets ``curves.png`` and,
+from its output levels (``levels.npz``, or a stopped or killed run's newest checkpoint)
+and ``shear_profile.csv``, ``drape.png``, ``shear_map.png``, ``wrinkling_map.png`` and
+``shear_profile.png`` (the same files as the run's). A study directory (``study.toml``)
 gets its ``study.png`` again. Units: inch, lbf, degrees; elongations drawn in %.
 """
 
@@ -15,7 +18,7 @@ from pathlib import Path
 
 from ..exceptions import InputError
 
-__all__ = ["replot", "replot_bias_extension"]
+__all__ = ["replot", "replot_bias_extension", "replot_drape"]
 
 
 def replot(directory: str | os.PathLike, out: str | os.PathLike | None = None) -> list[Path]:
@@ -111,3 +114,53 @@ def _replot_study(d: Path, target: Path) -> Path:
     members = [m for m in members if (Path(m["run_dir"]) / "history.csv").is_file()]
     target.mkdir(parents=True, exist_ok=True)
     return plot_study_comparison({m["id"]: m for m in members}, study, target / PLOT_FILE)
+
+
+def replot_drape(d: Path, target: Path) -> list[Path]:
+    """The pictures of a drape run directory ``d`` into ``target``
+    (:func:`~.drape_plots.draw_drape_pictures`): the curves from ``history.csv``; the
+    output levels from ``levels.npz`` (written at the run's end) or, for a run that
+    stopped or was killed before it, the newest checkpoint's frames; their shear
+    profiles from ``shear_profile.csv`` where it exists."""
+    import numpy as np
+
+    from ..api import Run
+    from .drape_plots import drape_title, draw_drape_pictures
+    from .shear_profile import PROFILE_FILE, read_profiles
+
+    run = Run(d)
+    h = run.history
+    if not len(h.get("penetration", ())):
+        raise InputError("run_dir", f"{d}: history.csv has no converged step: nothing to plot")
+    case = run.case
+    frames = _drape_frames(d)
+    if (d / PROFILE_FILE).is_file():
+        profiles = read_profiles(d / PROFILE_FILE)
+        for f in frames:
+            match = [p for p in profiles if np.isclose(p, f["penetration"], rtol=0, atol=1e-12)]
+            if match:
+                f["shear_profiles"] = profiles[match[0]]
+    target.mkdir(parents=True, exist_ok=True)
+    title = drape_title(case, run.status)
+    return draw_drape_pictures(h, frames, case.tools.punch_radius, target, title)
+
+
+def _drape_frames(d: Path) -> list[dict]:
+    """The output levels' frames of a drape run directory (see :func:`replot_drape`)."""
+    import pickle
+
+    from ..checkpoint import CHECKPOINT_DIR
+    from .wrinkles import LEVELS_FILE, read_levels
+
+    if (d / LEVELS_FILE).is_file():
+        z = read_levels(d)
+        keys = {"X": "X", "x": "x", "values": "shear", "wrinkling": "wrinkling"}
+        return [
+            {"penetration": float(p), **{k: z[src][i] for k, src in keys.items()}}
+            for i, p in enumerate(z["penetration"])
+        ]
+    checkpoints = sorted((d / CHECKPOINT_DIR).glob("step-*"))
+    if not checkpoints or not (checkpoints[-1] / "frames.pkl").is_file():
+        return []
+    with open(checkpoints[-1] / "frames.pkl", "rb") as fh:
+        return [f for f in pickle.load(fh) if "X" in f]

@@ -53,6 +53,7 @@ __all__ = [
     "net_shear",
     "plot_profiles",
     "profile_summary",
+    "read_profiles",
     "write_profiles",
 ]
 
@@ -137,6 +138,27 @@ def write_profiles(path: Path, frames: Sequence[Mapping]) -> Path | None:
     return Path(path)
 
 
+def read_profiles(path: Path) -> dict[float, dict[str, dict[str, np.ndarray]]]:
+    """``shear_profile.csv`` read back: penetration (in) -> line -> the arrays ``x``,
+    ``y``, ``r``, ``shear``, ``pin_jointed`` (as :meth:`~..cases.drape.Drape.shear_profiles`
+    gives them, without ``direction``), in the file's order."""
+    keys = PROFILE_COLUMNS[2:]
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    if not rows or rows[0] != PROFILE_COLUMNS:
+        raise ValueError(f"{path}: not a shear profile file (its header must be {PROFILE_COLUMNS})")
+    out: dict[float, dict[str, dict[str, list]]] = {}
+    for row in rows[1:]:
+        level = out.setdefault(float(row[0]), {})
+        prof = level.setdefault(row[1], {k: [] for k in keys})
+        for k, v in zip(keys, row[2:], strict=True):
+            prof[k].append(float(v))
+    return {
+        d: {ln: {k: np.array(v, float) for k, v in prof.items()} for ln, prof in lines.items()}
+        for d, lines in out.items()
+    }
+
+
 def profile_summary(frames: Sequence[Mapping]) -> list[dict]:
     """Per output level and line: the crossings on the punch (``crossings``), the
     largest r among them (``contact_radius``, in), the run's and the net's largest shear
@@ -168,9 +190,11 @@ def plot_profiles(frames: Sequence[Mapping], radius: float, path: Path, title: s
     """``shear_profile.png``: one panel per line (and one for every crossing on the
     punch) against r, the run's crossings at each output level (filled markers), the
     pin-jointed net at each of them (open markers, the values compared) and along the
-    line itself (dashed; the crossings lie up to half a cell off it); None when no frame
-    has a profile."""
-    frames = [f for f in frames if f.get("shear_profiles")]
+    line itself (dashed; the crossings lie up to half a cell off it). Levels without a
+    crossing on the punch are left out; None (and nothing drawn) when no level has one."""
+    frames = [
+        f for f in frames if any(len(p["r"]) for p in (f.get("shear_profiles") or {}).values())
+    ]
     if not frames:
         return None
     import matplotlib

@@ -35,3 +35,39 @@ def test_replot_bad_directory(shared_tmp, capsys, comm):
     err = capsys.readouterr().err
     if comm.rank == 0:
         assert err.startswith("preform: error: run_dir: ") and err.count("\n") == 1
+
+
+DRAPE = ["--set", "mesh.cell=0.5", "--set", "loading.max_penetration=0.2", "--set",
+         "loading.output_levels=[0.1]", "--set", "output.fields=false", "--quiet"]  # fmt: skip
+DRAPE_PICTURES = ("curves.png", "drape.png", "shear_map.png", "wrinkling_map.png")
+
+
+def test_replot_a_drape_run_and_a_killed_one(shared_tmp, capsys, comm):
+    """A drape run's pictures are re-drawn the same from its files; a killed one (no
+    summary, no levels.npz, no shear_profile.csv) gets them from its newest checkpoint."""
+    run = shared_tmp / "drape"
+    assert main(["run", "drape", "--out", str(run), *DRAPE]) == 0
+    comm.barrier()
+    drawn = {name: (run / name).read_bytes() for name in DRAPE_PICTURES}
+    if comm.rank == 0:
+        for name in DRAPE_PICTURES:
+            os.remove(run / name)
+    comm.barrier()
+    assert main(["plot", str(run)]) == 0
+    out = capsys.readouterr().out
+    comm.barrier()
+    for name in DRAPE_PICTURES:  # the same data, the same pictures
+        assert (run / name).read_bytes() == drawn[name], name
+        if comm.rank == 0:
+            assert f"wrote {run / name}" in out
+    # no crossing touches the punch all round at 0.2 in (README): no profile picture
+    assert not (run / "shear_profile.png").exists()
+    if comm.rank == 0:  # killed: only history.csv, case.toml and the checkpoints are left
+        for name in ("summary.json", "levels.npz", "shear_profile.csv"):
+            os.remove(run / name)
+    comm.barrier()
+    pics = shared_tmp / "drape-pics"
+    assert main(["plot", str(run), "--out", str(pics)]) == 0
+    comm.barrier()
+    for name in DRAPE_PICTURES:
+        assert (pics / name).read_bytes()[:4] == b"\x89PNG", name
