@@ -354,24 +354,32 @@ class Checkpointer:
 # --- reading ----------------------------------------------------------------------------
 
 
+def newest_checkpoint(run_dir: str | os.PathLike) -> Path | None:
+    """The newest complete checkpoint of ``run_dir`` (one with its ``meta.json``, which
+    is written last), by step number, or None; this process only. A torn newer one (a
+    run killed while writing it) is passed over."""
+    found = [d for d in (Path(run_dir) / CHECKPOINT_DIR).glob("step-*") if (d / META).is_file()]
+    steps = [(int(d.name[5:]), d) for d in found if d.name[5:].isdigit()]
+    return max(steps)[1] if steps else None
+
+
 def find_checkpoint(run_dir: str | os.PathLike, comm, field: str = "--restart") -> Path:
     """The newest complete checkpoint of ``run_dir`` (on every rank), or InputError."""
     p = Path(run_dir)
 
     def work() -> str:
-        root = p / CHECKPOINT_DIR
-        found = sorted(d for d in root.glob("step-*") if (d / META).is_file())
+        found = newest_checkpoint(p)
         if not p.is_dir():
             raise InputError(
                 field, f"{p} is not a run directory: must be the --out of an earlier run to go on"
             )
-        if not found:
+        if found is None:
             raise InputError(
                 field,
                 f"{p} holds no checkpoint ({CHECKPOINT_DIR}/step-*/{META}): must be the "
                 "directory of a run that wrote one (output.checkpoint_every >= 1)",
             )
-        return str(found[-1])
+        return str(found)
 
     return Path(_on_rank0(comm, work))
 

@@ -113,10 +113,13 @@ def add_commands(sub, add_case_arguments) -> None:
     plot = sub.add_parser(
         "plot",
         help="re-draw the plots of a finished or stopped run (or a study)",
-        description="Re-draw force.png, center_angle.png (with the pin-jointed theory and "
-        "the jamming thresholds) and deformed_final.png of a run directory from its "
-        "history.csv, case.toml, summary.json and final_state.npz; a study directory "
-        "gets study.png. Works on a run that stopped early or was killed.",
+        description="Re-draw the pictures of a run directory from its files. A "
+        "bias-extension run: force.png, center_angle.png (with the pin-jointed theory and "
+        "the jamming thresholds) and deformed_final.png from history.csv, case.toml, "
+        "summary.json and final_state.npz. A drape run: curves.png, drape.png, "
+        "shear_map.png, wrinkling_map.png and shear_profile.png from history.csv, "
+        "levels.npz (a killed run's newest checkpoint) and shear_profile.csv. A study "
+        "directory gets study.png. Works on a run that stopped early or was killed.",
     )
     plot.add_argument("run_dir", help="a run or study directory")
     plot.add_argument("--out", help="write the pictures here (default: RUN_DIR)")

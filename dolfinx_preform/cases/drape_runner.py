@@ -11,10 +11,14 @@
 ``DIR/curves.png``   punch force, draw-in and energies against the punch travel;
 ``DIR/levels.npz``   the blank's cell corners, shear and wrinkling at each output level
                      (:func:`~..post.wrinkles.write_levels`; also for a run that stopped);
-``DIR/shear_profile.csv`` the shear on the punch along the blank's x axis and diagonal at
-                     each output level, against the pin-jointed net on a sphere of the
-                     punch's radius (:mod:`~..post.shear_profile`; ±45° blanks only;
-                     also for a run that stopped), drawn in ``DIR/shear_profile.png``.
+``DIR/shear_profile.csv`` the shear on the punch along the blank's x axis and diagonal,
+                     and at every crossing on it, at each output level, against the
+                     pin-jointed net on a sphere of the punch's radius
+                     (:mod:`~..post.shear_profile`; ±45° blanks only; also for a run
+                     that stopped), drawn in ``DIR/shear_profile.png``.
+
+``preform plot DIR`` draws the pictures again from these files
+(:func:`~..post.replot.replot_drape`).
 
 Units: in, lbf, s, lbf·in, degrees.
 """

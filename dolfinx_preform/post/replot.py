@@ -119,23 +119,36 @@ def _replot_study(d: Path, target: Path) -> Path:
 def replot_drape(d: Path, target: Path) -> list[Path]:
     """The pictures of a drape run directory ``d`` into ``target``
     (:func:`~.drape_plots.draw_drape_pictures`): the curves from ``history.csv``; the
-    output levels from ``levels.npz`` (written at the run's end) or, for a run that
-    stopped or was killed before it, the newest checkpoint's frames; their shear
-    profiles from ``shear_profile.csv`` where it exists."""
+    output levels from ``levels.npz`` (written at the run's end, also when it stopped
+    or failed) or, for a run killed before it, the newest complete checkpoint's frames
+    (:func:`~.wrinkles.frames_so_far`); their shear profiles from
+    ``shear_profile.csv`` where it exists. A file that cannot be read is an InputError
+    ``run_dir`` naming it."""
+    import pickle
+    import zipfile
+
     import numpy as np
 
     from ..api import Run
     from .drape_plots import drape_title, draw_drape_pictures
     from .shear_profile import PROFILE_FILE, read_profiles
+    from .wrinkles import frames_so_far
 
     run = Run(d)
     h = run.history
     if not len(h.get("penetration", ())):
         raise InputError("run_dir", f"{d}: history.csv has no converged step: nothing to plot")
     case = run.case
-    frames = _drape_frames(d)
+    bad = (OSError, ValueError, KeyError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile)
+    try:
+        frames, _source = frames_so_far(d)
+    except bad as e:
+        raise InputError("run_dir", f"{d}: its output levels cannot be read ({e})") from None
     if (d / PROFILE_FILE).is_file():
-        profiles = read_profiles(d / PROFILE_FILE)
+        try:
+            profiles = read_profiles(d / PROFILE_FILE)
+        except (OSError, ValueError, IndexError) as e:
+            raise InputError("run_dir", f"{d / PROFILE_FILE}: cannot be read ({e})") from None
         for f in frames:
             match = [p for p in profiles if np.isclose(p, f["penetration"], rtol=0, atol=1e-12)]
             if match:
@@ -143,24 +156,3 @@ def replot_drape(d: Path, target: Path) -> list[Path]:
     target.mkdir(parents=True, exist_ok=True)
     title = drape_title(case, run.status)
     return draw_drape_pictures(h, frames, case.tools.punch_radius, target, title)
-
-
-def _drape_frames(d: Path) -> list[dict]:
-    """The output levels' frames of a drape run directory (see :func:`replot_drape`)."""
-    import pickle
-
-    from ..checkpoint import CHECKPOINT_DIR
-    from .wrinkles import LEVELS_FILE, read_levels
-
-    if (d / LEVELS_FILE).is_file():
-        z = read_levels(d)
-        keys = {"X": "X", "x": "x", "values": "shear", "wrinkling": "wrinkling"}
-        return [
-            {"penetration": float(p), **{k: z[src][i] for k, src in keys.items()}}
-            for i, p in enumerate(z["penetration"])
-        ]
-    checkpoints = sorted((d / CHECKPOINT_DIR).glob("step-*"))
-    if not checkpoints or not (checkpoints[-1] / "frames.pkl").is_file():
-        return []
-    with open(checkpoints[-1] / "frames.pkl", "rb") as fh:
-        return [f for f in pickle.load(fh) if "X" in f]

@@ -141,7 +141,9 @@ def write_profiles(path: Path, frames: Sequence[Mapping]) -> Path | None:
 def read_profiles(path: Path) -> dict[float, dict[str, dict[str, np.ndarray]]]:
     """``shear_profile.csv`` read back: penetration (in) -> line -> the arrays ``x``,
     ``y``, ``r``, ``shear``, ``pin_jointed`` (as :meth:`~..cases.drape.Drape.shear_profiles`
-    gives them, without ``direction``), in the file's order."""
+    gives them, without ``direction``), in the file's order. Every level the file names
+    has every set of :data:`LINES` (empty where it has no row: the file holds crossings
+    only)."""
     keys = PROFILE_COLUMNS[2:]
     with open(path, newline="", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
@@ -149,8 +151,10 @@ def read_profiles(path: Path) -> dict[float, dict[str, dict[str, np.ndarray]]]:
         raise ValueError(f"{path}: not a shear profile file (its header must be {PROFILE_COLUMNS})")
     out: dict[float, dict[str, dict[str, list]]] = {}
     for row in rows[1:]:
-        level = out.setdefault(float(row[0]), {})
-        prof = level.setdefault(row[1], {k: [] for k in keys})
+        if row[1] not in LINES:
+            raise ValueError(f"{path}: line {row[1]!r}: must be one of {LINES}")
+        level = out.setdefault(float(row[0]), {ln: {k: [] for k in keys} for ln in LINES})
+        prof = level[row[1]]
         for k, v in zip(keys, row[2:], strict=True):
             prof[k].append(float(v))
     return {
@@ -204,11 +208,12 @@ def plot_profiles(frames: Sequence[Mapping], radius: float, path: Path, title: s
 
     from .drape_plots import _save
 
-    lines = [ln for ln in LINES if ln in frames[0]["shear_profiles"]]
+    lines = [ln for ln in LINES if any(ln in f["shear_profiles"] for f in frames)]
+    empty = {k: np.array([]) for k in ("r", "shear", "pin_jointed")}
     fig, axes = plt.subplots(1, len(lines), figsize=(5.5 * len(lines), 4.2), sharey=True)
     axes = np.atleast_1d(axes)
     r_max = max(
-        (max(f["shear_profiles"][ln]["r"], default=0.0) for f in frames for ln in lines),
+        (max(p["r"], default=0.0) for f in frames for p in f["shear_profiles"].values()),
         default=0.0,
     )
     r_max = max(r_max, 0.25) * 1.1
@@ -218,14 +223,21 @@ def plot_profiles(frames: Sequence[Mapping], radius: float, path: Path, title: s
         "all": "every crossing",
     }
     for ax, line in zip(axes, lines, strict=True):
-        direction = next((f["shear_profiles"][line].get("direction") for f in frames), None)
+        direction = next(
+            (
+                f["shear_profiles"][line].get("direction")
+                for f in frames
+                if line in f["shear_profiles"]
+            ),
+            None,
+        )
         if line != "all":
             direction = direction or line_direction(line)
             rn = np.linspace(0.0, r_max, 200)
             net = net_shear(radius, np.outer(rn, direction))
             ax.plot(rn, net, "k--", lw=1, label="pin-jointed net on the line")
         for k, f in enumerate(frames):
-            prof, colour = f["shear_profiles"][line], f"C{k % 10}"
+            prof, colour = f["shear_profiles"].get(line, empty), f"C{k % 10}"
             label = f"{f['penetration']:g} in"
             ax.plot(prof["r"], prof["shear"], "o", ms=4, color=colour, label=label)
             ax.plot(prof["r"], prof["pin_jointed"], "o", ms=7, mfc="none", color=colour)

@@ -25,7 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LEVELS_FILE", "crest_profile", "read_levels", "read_levels_so_far", "write_levels"]
+__all__ = [
+    "LEVELS_FILE",
+    "crest_profile",
+    "frames_so_far",
+    "read_levels",
+    "read_levels_so_far",
+    "write_levels",
+]
 
 LEVELS_FILE = "levels.npz"
 
@@ -106,27 +113,50 @@ def read_levels(run_dir: str | os.PathLike) -> dict[str, np.ndarray]:
         return {k: z[k] for k in z.files}
 
 
-def read_levels_so_far(run_dir: str | os.PathLike) -> tuple[dict, str]:
-    """(levels, source): the arrays of ``DIR/levels.npz`` (:func:`read_levels`) or, for a
-    run that has none yet (running, stopped, killed), the output levels so far from the
-    picture frames of its newest checkpoint, with the same keys ("X", "x", "wrinkling"
-    as lists of per-level arrays). ``source`` names the file read."""
+def frames_so_far(run_dir: str | os.PathLike) -> tuple[list[dict], str]:
+    """(frames, source): a drape run's output levels as picture frames (``penetration``,
+    ``X``, ``x``, ``values`` the shear, ``wrinkling``), from ``DIR/levels.npz`` or, for a
+    run that has none yet (running or killed), from the frames of its newest complete
+    checkpoint (:func:`~..checkpoint.newest_checkpoint`; they may carry
+    ``shear_profiles`` too). ``source`` names the file read; ([], "") when there is
+    neither."""
     import pickle
 
-    from ..checkpoint import CHECKPOINT_DIR
+    from ..checkpoint import newest_checkpoint
 
     run_dir = Path(run_dir)
     if (run_dir / LEVELS_FILE).is_file():
-        return read_levels(run_dir), LEVELS_FILE
-    cks = sorted((run_dir / CHECKPOINT_DIR).glob("step-*"))
-    if not cks:
-        raise FileNotFoundError(f"{run_dir}: neither {LEVELS_FILE} nor a checkpoint")
-    with open(cks[-1] / "frames.pkl", "rb") as f:
+        z = read_levels(run_dir)
+        keys = {"X": "X", "x": "x", "values": "shear", "wrinkling": "wrinkling"}
+        frames = [
+            {"penetration": float(p), **{k: z[src][i] for k, src in keys.items()}}
+            for i, p in enumerate(z["penetration"])
+        ]
+        return frames, LEVELS_FILE
+    ck = newest_checkpoint(run_dir)
+    if ck is None or not (ck / "frames.pkl").is_file():
+        return [], ""
+    with open(ck / "frames.pkl", "rb") as f:
         frames = [fr for fr in pickle.load(f) if "X" in fr]
+    return frames, f"{ck.name}/frames.pkl"
+
+
+def read_levels_so_far(run_dir: str | os.PathLike) -> tuple[dict, str]:
+    """(levels, source): the arrays of ``DIR/levels.npz`` (:func:`read_levels`) or, for a
+    run that has none yet (running, stopped, killed), the output levels so far from the
+    picture frames of its newest complete checkpoint (:func:`frames_so_far`), with the
+    same keys ("X", "x", "wrinkling" as lists of per-level arrays). ``source`` names the
+    file read."""
+    run_dir = Path(run_dir)
+    if (run_dir / LEVELS_FILE).is_file():
+        return read_levels(run_dir), LEVELS_FILE
+    frames, source = frames_so_far(run_dir)
+    if not source:
+        raise FileNotFoundError(f"{run_dir}: neither {LEVELS_FILE} nor a checkpoint")
     nc = len(frames[0]["values"]) if frames else 0
     return {
         "penetration": np.array([fr["penetration"] for fr in frames], float),
         "X": [fr["X"] for fr in frames],
         "x": [fr["x"] for fr in frames],
         "wrinkling": [fr.get("wrinkling", np.full(nc, np.nan)) for fr in frames],
-    }, f"{cks[-1].name}/frames.pkl"
+    }, source

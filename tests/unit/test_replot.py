@@ -1,8 +1,11 @@
 """``preform plot``: re-draw a finished, stopped or killed run."""
 
 import os
+from pathlib import Path
 
 from dolfinx_preform.cli import main
+
+REPO = Path(__file__).resolve().parents[2]
 
 SMALL = ["--set", "mesh.cell=2/3", "--set", "loading.max_elongation=0.04", "--quiet"]
 
@@ -71,3 +74,39 @@ def test_replot_a_drape_run_and_a_killed_one(shared_tmp, capsys, comm):
     comm.barrier()
     for name in DRAPE_PICTURES:
         assert (pics / name).read_bytes()[:4] == b"\x89PNG", name
+
+
+def test_replot_draws_the_drape_s_shear_profile_again(shared_tmp, capsys, comm):
+    """The demo's case at cell 1/2 in to 1.0 in has crossings on the punch at both output
+    levels: the re-plot's shear_profile.png is the run's, also when the CSV holds no row
+    of a set at some level (it keeps crossings only); a CSV that is not one is refused
+    in one line."""
+    run = shared_tmp / "profiled"
+    sets = ["--set", "mesh.cell=0.5", "--set", "loading.max_penetration=1.0", "--set",
+            "loading.output_levels=[0.75]", "--set", "output.fields=false", "--quiet"]  # fmt: skip
+    config = str(REPO / "demos" / "drape_clamped.toml")
+    assert main(["run", "drape", "--config", config, "--out", str(run), *sets]) == 0
+    comm.barrier()
+    drawn = (run / "shear_profile.png").read_bytes()
+    pics = shared_tmp / "profiled-pics"
+    assert main(["plot", str(run), "--out", str(pics)]) == 0
+    comm.barrier()
+    assert (pics / "shear_profile.png").read_bytes() == drawn
+    if comm.rank == 0:  # the 0.75 in level's axis rows gone: the panel stays, empty there
+        lines = (run / "shear_profile.csv").read_text().splitlines()
+        kept = [ln for ln in lines if not ln.startswith("0.75,axis,")]
+        assert len(kept) < len(lines)
+        (run / "shear_profile.csv").write_text("\n".join(kept) + "\n")
+    comm.barrier()
+    assert main(["plot", str(run), "--out", str(pics)]) == 0
+    comm.barrier()
+    assert (pics / "shear_profile.png").read_bytes()[:4] == b"\x89PNG"
+    if comm.rank == 0:
+        (run / "shear_profile.csv").write_text("not,a,profile\n")
+    comm.barrier()
+    capsys.readouterr()
+    assert main(["plot", str(run), "--out", str(pics)]) == 2
+    err = capsys.readouterr().err
+    if comm.rank == 0:
+        assert err.startswith("preform: error: run_dir: ") and err.count("\n") == 1
+        assert "shear_profile.csv" in err

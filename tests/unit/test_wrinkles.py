@@ -69,21 +69,27 @@ def test_levels_file_round_trip(tmp_path):
 
 
 def test_levels_so_far_come_from_the_newest_checkpoint(tmp_path):
-    """A run without levels.npz yet (running or stopped) is read from the picture frames
-    of its newest checkpoint; with levels.npz, from that."""
+    """A run without levels.npz yet (running or killed) is read from the picture frames
+    of its newest complete checkpoint (by step number: step-1000000 is newer than
+    step-999999; one without meta.json, torn by a kill, is passed over); with
+    levels.npz, from that."""
     import pickle
 
-    from dolfinx_preform.checkpoint import CHECKPOINT_DIR
+    from dolfinx_preform.checkpoint import CHECKPOINT_DIR, META
     from dolfinx_preform.post.wrinkles import read_levels_so_far
 
     X, x = _blank(lambda X, Y: 0.1 * X, n=4)
     frame = {"penetration": 0.25, "X": X, "x": x, "values": np.zeros(16)}
-    for step, frames in ((10, [frame]), (20, [frame, {**frame, "penetration": 1.0}])):
+    later = [frame, {**frame, "penetration": 1.0}]
+    for step, frames, whole in ((999_999, [frame], True), (1_000_000, later, True),
+                                (1_000_001, [], False)):  # fmt: skip
         ck = tmp_path / CHECKPOINT_DIR / f"step-{step:06d}"
         ck.mkdir(parents=True)
         (ck / "frames.pkl").write_bytes(pickle.dumps([{"penetration": 0.1}, *frames]))
+        if whole:
+            (ck / META).write_text("{}")
     lv, source = read_levels_so_far(tmp_path)
-    assert source == "step-000020/frames.pkl"
+    assert source == "step-1000000/frames.pkl"
     assert list(lv["penetration"]) == [0.25, 1.0]  # the frame without corners is left out
     assert np.isnan(lv["wrinkling"][1]).all()
     write_levels(tmp_path / "levels.npz", [frame])
