@@ -148,11 +148,12 @@ def run(case, out: str | os.PathLike, comm=None, *, restart: bool = False, progr
 
 
 class Run:
-    """A run directory, read back: summary, case, history, fields, final state.
+    """A run directory, read back: summary, case, history, fields, final state, and a
+    drape's shear profiles.
 
     Everything is read lazily from the files (``summary.json``, ``case.toml``,
-    ``history.csv``, ``fields/``, ``final_state.npz``); a run that was killed has no
-    ``summary.json`` (``status`` is then ``"interrupted"``).
+    ``history.csv``, ``fields/``, ``final_state.npz``, ``shear_profile.csv``); a run
+    that was killed has no ``summary.json`` (``status`` is then ``"interrupted"``).
     """
 
     def __init__(self, directory: str | os.PathLike):
@@ -224,6 +225,24 @@ class Run:
                 "run_dir", f"{self.directory} has no {FINAL_STATE_FILE}: no converged step"
             )
         return read_final_state(p)
+
+    @cached_property
+    def shear_profiles(self) -> dict[float, dict[str, dict[str, np.ndarray]]]:
+        """A drape run's shear on the punch against the pin-jointed net at each output
+        level (``shear_profile.csv``, :mod:`dolfinx_preform.post.shear_profile`):
+        penetration (in) -> set (``axis``, ``diagonal``, ``all``) -> the arrays ``x``,
+        ``y``, ``r`` (undeformed, from the pole, in), ``shear`` and ``pin_jointed``
+        (deg). InputError ``run_dir`` for a run without the file (a bias-extension run,
+        a drape killed before its end)."""
+        from .post.shear_profile import PROFILE_FILE, read_profiles
+
+        p = self.directory / PROFILE_FILE
+        if not p.is_file():
+            raise InputError("run_dir", f"{self.directory} has no {PROFILE_FILE}")
+        try:
+            return read_profiles(p)
+        except (OSError, ValueError, IndexError) as e:
+            raise InputError("run_dir", f"{p}: cannot be read ({e})") from None
 
     @property
     def final_displacement(self) -> np.ndarray:

@@ -131,7 +131,7 @@ def replot_drape(d: Path, target: Path) -> list[Path]:
 
     from ..api import Run
     from .drape_plots import drape_title, draw_drape_pictures
-    from .shear_profile import PROFILE_FILE, read_profiles
+    from .shear_profile import PROFILE_FILE
     from .wrinkles import frames_so_far
 
     run = Run(d)
@@ -145,10 +145,7 @@ def replot_drape(d: Path, target: Path) -> list[Path]:
     except bad as e:
         raise InputError("run_dir", f"{d}: its output levels cannot be read ({e})") from None
     if (d / PROFILE_FILE).is_file():
-        try:
-            profiles = read_profiles(d / PROFILE_FILE)
-        except (OSError, ValueError, IndexError) as e:
-            raise InputError("run_dir", f"{d / PROFILE_FILE}: cannot be read ({e})") from None
+        profiles = run.shear_profiles
         for f in frames:
             match = [p for p in profiles if np.isclose(p, f["penetration"], rtol=0, atol=1e-12)]
             if match:

@@ -10,6 +10,7 @@ import pytest
 from mpi4py import MPI
 
 from dolfinx_preform import compat
+from dolfinx_preform.api import Run
 from dolfinx_preform.cases.drape import HISTORY_COLUMNS, Drape
 from dolfinx_preform.cases.registry import resolve_case
 from dolfinx_preform.cli import main
@@ -200,6 +201,13 @@ def test_the_drape_reports_its_shear_on_the_punch_against_the_pin_jointed_net(sh
         profiles = {ln: {k: num[k][sel] for k in keys} for ln, sel in at.items()}
         frames.append({"penetration": level, "shear_profiles": profiles})
     assert summary["shear_vs_pin_jointed"] == profile_summary(frames)
+    # the Python API reads the same profiles back
+    api_profiles = Run(out).shear_profiles
+    assert sorted(api_profiles) == [0.5, 1.0]
+    for frame in frames:
+        for line, prof in frame["shear_profiles"].items():
+            for k in keys:
+                np.testing.assert_array_equal(api_profiles[frame["penetration"]][line][k], prof[k])
     # serially the same crossings and shear (at two ranks: gathered from both)
     case = resolve_case("drape", config=config, overrides=PROFILED)
     run = Drape(case, MPI.COMM_SELF)
