@@ -41,7 +41,6 @@ import math
 import os
 import pickle
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from .exceptions import InputError
-from .results import _fsync_dir, _on_rank0, write_json_atomic
+from .results import _fsync_dir, _on_rank0, write_atomic, write_json_atomic
 
 __all__ = [
     "CHECKPOINT_DIR",
@@ -207,16 +206,7 @@ def restore_medium(medium, arrays: dict[str, np.ndarray]) -> None:
 
 
 def _save_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda fh: np.savez(fh, **arrays))
 
 
 def _pickle_durable(path: Path, obj) -> None:

@@ -46,6 +46,7 @@ __all__ = [
     "json_ready",
     "prepare_run_directory",
     "read_history",
+    "write_atomic",
     "write_bytes_atomic",
     "write_json_atomic",
 ]
@@ -448,15 +449,21 @@ def write_json_atomic(path: str | os.PathLike, data: Any, comm) -> None:
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` whole or not at all (this process only): a temporary
-    file beside it, fsync'ed, renamed over it, the directory fsync'ed; readable by all
-    (mode 0644: mkstemp's own is 0600). The temporary file is removed on any error."""
+    """Write ``data`` to ``path`` whole or not at all (:func:`write_atomic`)."""
+    write_atomic(path, lambda fh: fh.write(data))
+
+
+def write_atomic(path: str | os.PathLike, write: Callable[[Any], object]) -> None:
+    """Write ``path`` whole or not at all (this process only): ``write(fh)`` fills a
+    temporary binary file beside it, which is fsync'ed and renamed over it, and the
+    directory is fsync'ed; readable by all (mode 0644: mkstemp's own is 0600). The
+    temporary file is removed on any error."""
     p = Path(path)
     fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
             os.fchmod(fh.fileno(), 0o644)
-            fh.write(data)
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, p)

@@ -221,8 +221,9 @@ def drape_summary(run, outcome, setup_time: float, frames=None) -> dict:
         "drawin": _drawin(run, outcome, last),
         "max_wrinkling": max((r["wrinkling"] for r in outcome.history), default=None),
         "symmetry_errors": run.symmetry_errors(),
-        # per output level and line (the blank's x axis, its diagonal): the shear on the
-        # punch against the pin-jointed net on a sphere of the punch's radius, deg
+        # per output level and set (the blank's x axis, its diagonal, every crossing on
+        # the punch): the shear there against the pin-jointed net on a sphere of the
+        # punch's radius, deg
         "shear_vs_pin_jointed": _on_rank0(comm, lambda: profile_summary(frames or [])),
         "bending_energy": bending,
         "bending_energy_share": (bending / work) if work > 0 else None,

@@ -20,14 +20,13 @@ elongation             () load level of the state, fraction of L
 
 from __future__ import annotations
 
-import io
 import os
 from pathlib import Path
 
 import numpy as np
 
 from .. import tags
-from ..results import write_bytes_atomic
+from ..results import write_atomic
 
 __all__ = ["FINAL_STATE_FILE", "read_final_state", "write_final_state"]
 
@@ -88,9 +87,7 @@ def write_final_state(run, path: str | os.PathLike, elongation: float) -> None:
     if run.preform.membrane.comm.rank != 0:
         return
     data = _assemble(parts, elongation)
-    buf = io.BytesIO()
-    np.savez(buf, **data)
-    write_bytes_atomic(path, buf.getvalue())
+    write_atomic(path, lambda fh: np.savez(fh, **data))
 
 
 def read_final_state(path: str | os.PathLike) -> dict[str, np.ndarray]:

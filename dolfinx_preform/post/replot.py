@@ -4,7 +4,7 @@ Reads ``history.csv`` (the converged steps), ``case.toml`` (the geometry and the
 thresholds), ``summary.json`` (the status; a killed run has none) and, when present,
 ``final_state.npz`` (the last converged state), and writes ``force.png``,
 ``center_angle.png`` and ``deformed_final.png``. A drape run gets ``curves.png`` and,
-from its output levels (``levels.npz``, or a stopped or killed run's newest checkpoint)
+from its output levels (``levels.npz``, or a killed run's newest complete checkpoint)
 and ``shear_profile.csv``, ``drape.png``, ``shear_map.png``, ``wrinkling_map.png`` and
 ``shear_profile.png`` (the same files as the run's). A study directory (``study.toml``)
 gets its ``study.png`` again. Units: inch, lbf, degrees; elongations drawn in %.
@@ -127,8 +127,6 @@ def replot_drape(d: Path, target: Path) -> list[Path]:
     import pickle
     import zipfile
 
-    import numpy as np
-
     from ..api import Run
     from .drape_plots import drape_title, draw_drape_pictures
     from .shear_profile import PROFILE_FILE
@@ -145,11 +143,10 @@ def replot_drape(d: Path, target: Path) -> list[Path]:
     except bad as e:
         raise InputError("run_dir", f"{d}: its output levels cannot be read ({e})") from None
     if (d / PROFILE_FILE).is_file():
-        profiles = run.shear_profiles
+        profiles = run.shear_profiles  # keyed by the levels' penetrations, written by repr
         for f in frames:
-            match = [p for p in profiles if np.isclose(p, f["penetration"], rtol=0, atol=1e-12)]
-            if match:
-                f["shear_profiles"] = profiles[match[0]]
+            if f["penetration"] in profiles:
+                f["shear_profiles"] = profiles[f["penetration"]]
     target.mkdir(parents=True, exist_ok=True)
     title = drape_title(case, run.status)
     return draw_drape_pictures(h, frames, case.tools.punch_radius, target, title)
