@@ -30,6 +30,8 @@ def _cmd_plot(args) -> int:
     written = _on_rank0(comm, lambda: replot(args.run_dir, args.out))
     for p in written:
         _say(rank, f"wrote {p}")
+    for note in written.notes:
+        _say(rank, f"note: {note}")
     return 0
 
 

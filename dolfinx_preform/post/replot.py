@@ -18,19 +18,29 @@ from pathlib import Path
 
 from ..exceptions import InputError
 
-__all__ = ["replot", "replot_bias_extension", "replot_drape"]
+__all__ = ["Pictures", "replot", "replot_bias_extension", "replot_drape"]
 
 
-def replot(directory: str | os.PathLike, out: str | os.PathLike | None = None) -> list[Path]:
+class Pictures(list):
+    """The files a re-plot wrote (a list of Paths), and ``notes``: one line for each
+    picture of the run it could not draw, saying why (``preform plot`` prints them)."""
+
+    def __init__(self, paths=(), notes=()):
+        super().__init__(paths)
+        self.notes = list(notes)
+
+
+def replot(directory: str | os.PathLike, out: str | os.PathLike | None = None) -> Pictures:
     """Re-draw the plots of the run (or study) in ``directory`` into ``out`` (default: the
-    same directory); return the files written. Bad directories raise InputError
+    same directory); return the files written (:class:`Pictures`, with a note for each
+    picture the run's files no longer allow). Bad directories raise InputError
     ``run_dir``."""
     d = Path(directory)
     if not d.is_dir():
         raise InputError("run_dir", f"{d} is not a directory: must be a run or study directory")
     target = Path(out) if out is not None else d
     if (d / "study.toml").is_file():
-        return [_replot_study(d, target)]
+        return Pictures([_replot_study(d, target)])
     if not (d / "history.csv").is_file():
         raise InputError(
             "run_dir", f"{d} has no history.csv or study.toml: must be a run or study directory"
@@ -44,10 +54,11 @@ def replot(directory: str | os.PathLike, out: str | os.PathLike | None = None) -
     draw = case_entry(str(name)).replot_function()
     if draw is None:
         raise InputError("run_dir", f"{d}: the case {name!r} has no pictures to re-draw")
-    return draw(d, target)
+    drawn = draw(d, target)
+    return drawn if isinstance(drawn, Pictures) else Pictures(drawn)
 
 
-def replot_bias_extension(d: Path, target: Path) -> list[Path]:
+def replot_bias_extension(d: Path, target: Path) -> Pictures:
     """Force, centre angle (with the pin-jointed theory and the jamming thresholds) and
     the final deformed shape of a bias-extension run directory ``d``, into ``target``."""
     from ..api import Run
@@ -80,7 +91,8 @@ def replot_bias_extension(d: Path, target: Path) -> list[Path]:
     try:
         state = run.final_state
     except InputError:
-        return written
+        why = "no final_state.npz (a run killed before its end)"
+        return Pictures(written, [f"deformed_final.png not drawn: {why}"])
     written.append(
         plot_deformed(
             state["nodes"] + state["displacement"],
@@ -94,7 +106,7 @@ def replot_bias_extension(d: Path, target: Path) -> list[Path]:
             undeformed_xy=state["nodes"],
         )
     )
-    return written
+    return Pictures(written)
 
 
 def _replot_study(d: Path, target: Path) -> Path:
@@ -116,14 +128,15 @@ def _replot_study(d: Path, target: Path) -> Path:
     return plot_study_comparison({m["id"]: m for m in members}, study, target / PLOT_FILE)
 
 
-def replot_drape(d: Path, target: Path) -> list[Path]:
+def replot_drape(d: Path, target: Path) -> Pictures:
     """The pictures of a drape run directory ``d`` into ``target``
     (:func:`~.drape_plots.draw_drape_pictures`): the curves from ``history.csv``; the
     output levels from ``levels.npz`` (written at the run's end, also when it stopped
     or failed) or, for a run killed before it, the newest complete checkpoint's frames
     (:func:`~.wrinkles.frames_so_far`); their shear profiles from
-    ``shear_profile.csv`` where it exists. A file that cannot be read is an InputError
-    ``run_dir`` naming it."""
+    ``shear_profile.csv`` where it exists. A run with no level in either (it reached
+    none, or was killed before its first checkpoint) gets ``curves.png`` and a note. A
+    file that cannot be read is an InputError ``run_dir`` naming it."""
     import pickle
     import zipfile
 
@@ -149,4 +162,12 @@ def replot_drape(d: Path, target: Path) -> list[Path]:
                 f["shear_profiles"] = profiles[f["penetration"]]
     target.mkdir(parents=True, exist_ok=True)
     title = drape_title(case, run.status)
-    return draw_drape_pictures(h, frames, case.tools.punch_radius, target, title)
+    written = draw_drape_pictures(h, frames, case.tools.punch_radius, target, title)
+    notes = []
+    if not frames:  # levels.npz is written only with a level in it
+        why = (
+            "no output level in levels.npz or a complete checkpoint (the run reached none, "
+            "or was killed before its first checkpoint)"
+        )
+        notes.append(f"drape.png, shear_map.png, wrinkling_map.png not drawn: {why}")
+    return Pictures(written, notes)

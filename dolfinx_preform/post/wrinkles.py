@@ -20,7 +20,6 @@ finished run is one call (``benchmarks/wrinkle_profile.py``). Units: in.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -81,7 +80,8 @@ def write_levels(path: str | os.PathLike, frames: list[dict]) -> None:
     Arrays: ``penetration`` (n,) in; ``X``, ``x`` (n, nc, 4, 3) reference and current
     cyclic corners, in; ``shear`` (n, nc) deg; ``wrinkling`` (n, nc) deg, NaN off the
     free blank (and for levels restored from checkpoints that predate it). Written
-    atomically; nothing when there are no frames."""
+    atomically (:func:`~..results.write_atomic`, mode 0644 like the other results);
+    nothing when there are no frames."""
     frames = [f for f in frames if "X" in f]
     if not frames:
         return
@@ -93,15 +93,9 @@ def write_levels(path: str | os.PathLike, frames: list[dict]) -> None:
         "shear": np.stack([f["values"] for f in frames]),
         "wrinkling": np.stack([f.get("wrinkling", np.full(nc, np.nan)) for f in frames]),
     }
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".levels-", suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez_compressed(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from ..results import write_atomic
+
+    write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays))
 
 
 def read_levels(run_dir: str | os.PathLike) -> dict[str, np.ndarray]:

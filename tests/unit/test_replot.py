@@ -1,6 +1,7 @@
 """``preform plot``: re-draw a finished, stopped or killed run."""
 
 import os
+import shutil
 from pathlib import Path
 
 from dolfinx_preform.cli import main
@@ -31,6 +32,9 @@ def test_replot_a_run_and_a_killed_one(shared_tmp, capsys, comm):
     comm.barrier()
     assert (shared_tmp / "pics" / "force.png").is_file()
     assert not (shared_tmp / "pics" / "deformed_final.png").exists()
+    out = capsys.readouterr().out
+    if comm.rank == 0:  # the picture it could not draw is named, with why
+        assert "note: deformed_final.png not drawn: no final_state.npz" in out, out
 
 
 def test_replot_bad_directory(shared_tmp, capsys, comm):
@@ -52,6 +56,8 @@ def test_replot_a_drape_run_and_a_killed_one(shared_tmp, capsys, comm):
     assert main(["run", "drape", "--out", str(run), *DRAPE]) == 0
     comm.barrier()
     drawn = {name: (run / name).read_bytes() for name in DRAPE_PICTURES}
+    # the levels through the one atomic writer: readable by all, as the other results
+    assert (run / "levels.npz").stat().st_mode & 0o777 == 0o644
     if comm.rank == 0:
         for name in DRAPE_PICTURES:
             os.remove(run / name)
@@ -74,6 +80,19 @@ def test_replot_a_drape_run_and_a_killed_one(shared_tmp, capsys, comm):
     comm.barrier()
     for name in DRAPE_PICTURES:
         assert (pics / name).read_bytes()[:4] == b"\x89PNG", name
+    if comm.rank == 0:  # killed before its first checkpoint: the curves and a note
+        shutil.rmtree(run / "checkpoints")
+    comm.barrier()
+    bare = shared_tmp / "drape-bare"
+    capsys.readouterr()
+    assert main(["plot", str(run), "--out", str(bare)]) == 0
+    out = capsys.readouterr().out
+    comm.barrier()
+    assert sorted(p.name for p in bare.iterdir()) == ["curves.png"]
+    if comm.rank == 0:
+        notes = [ln for ln in out.splitlines() if ln.startswith("note: ")]
+        assert len(notes) == 1 and "drape.png" in notes[0], out
+        assert "no output level in levels.npz or a complete checkpoint" in notes[0]
 
 
 def test_replot_draws_the_drape_s_shear_profile_again(shared_tmp, capsys, comm):
