@@ -46,6 +46,7 @@ __all__ = [
     "json_ready",
     "prepare_run_directory",
     "read_history",
+    "save_figure",
     "write_atomic",
     "write_bytes_atomic",
     "write_json_atomic",
@@ -471,3 +472,13 @@ def write_atomic(path: str | os.PathLike, write: Callable[[Any], object]) -> Non
         Path(tmp).unlink(missing_ok=True)
         raise
     _fsync_dir(p.parent)
+
+
+def save_figure(fig, path: str | os.PathLike, **savefig_options) -> Path:
+    """A matplotlib figure as a PNG at ``path`` (its directory made if need be), whole or
+    not at all (:func:`write_atomic`); ``savefig_options`` go to ``fig.savefig`` (dpi,
+    bbox_inches, ...). The figure stays open. Returns the path."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(p, lambda fh: fig.savefig(fh, format="png", **savefig_options))
+    return p

@@ -58,6 +58,7 @@ from ..materials.mooney_rivlin import THESIS_TUNED, MooneyRivlin, MooneyRivlinPa
 from ..materials.transition_medium import TransitionMedium
 from ..mesh import load_preform
 from ..post.measures import corner_jacobians
+from ..results import save_figure
 from ..solver.lifetime import release_run
 from ..solver.newton import NewtonSolver
 from ..solver.system import CoupledSystem
@@ -448,5 +449,7 @@ def plot_study(result: dict, path) -> None:
             f"alternation {m['column_alternation']:.2f}"
         )
         ax.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)

@@ -3,7 +3,6 @@ draw-in curves. Units: in, lbf, degrees."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -179,9 +178,9 @@ def plot_drape_curves(history: Mapping, path: Path, title: str = "") -> Path:
 def _save(fig, path) -> Path:
     import matplotlib.pyplot as plt
 
-    path = Path(path)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    from ..results import save_figure
+
+    try:
+        return save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)

@@ -91,10 +91,9 @@ def plot_preform(
         ax.set_xlabel("x (in), load axis")
         ax.set_ylabel("y (in)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=200, bbox_inches="tight")
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    from ..results import save_figure
+
+    try:
+        return save_figure(fig, path, dpi=200, bbox_inches="tight")
+    finally:
+        plt.close(fig)

@@ -1,7 +1,7 @@
 """Result pictures of runs: curves and deformed shapes (numpy + matplotlib, no DOLFINx).
 
-Every function takes plain arrays (gathered on rank 0), writes one PNG atomically (a
-temporary file in the target directory, then ``os.replace``) and returns its path. The
+Every function takes plain arrays (gathered on rank 0), writes one PNG atomically
+(:func:`~dolfinx_preform.results.save_figure`) and returns its path. The
 figures are built on :class:`matplotlib.figure.Figure` directly, rendered by the Agg
 canvas: no pyplot, so no global backend switch, no display and nothing left open.
 
@@ -17,7 +17,6 @@ Histories are mappings of equally long 1-D arrays, e.g. ``{"elongation": …, "f
 from __future__ import annotations
 
 import os
-import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -63,18 +62,10 @@ def _figure(figsize):
 
 
 def _save(fig, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # Unique per process and call (MPI ranks, threads), created with the usual permissions.
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp.png")
-    try:
-        # bbox_inches="tight": nothing clipped, even where equal aspect moves an axes.
-        fig.savefig(tmp, dpi=DPI, format="png", bbox_inches="tight", pad_inches=0.08)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    from ..results import save_figure
+
+    # bbox_inches="tight": nothing clipped, even where equal aspect moves an axes.
+    return save_figure(fig, path, dpi=DPI, bbox_inches="tight", pad_inches=0.08)
 
 
 def _column(history: Mapping, key: str, field: str) -> np.ndarray:

@@ -56,8 +56,10 @@ def test_replot_a_drape_run_and_a_killed_one(shared_tmp, capsys, comm):
     assert main(["run", "drape", "--out", str(run), *DRAPE]) == 0
     comm.barrier()
     drawn = {name: (run / name).read_bytes() for name in DRAPE_PICTURES}
-    # the levels through the one atomic writer: readable by all, as the other results
-    assert (run / "levels.npz").stat().st_mode & 0o777 == 0o644
+    # the levels and pictures through the one atomic writer: readable by all, as the
+    # other results (levels.npz was 0600 before session 24: mkstemp's mode)
+    for name in ("levels.npz", *DRAPE_PICTURES):
+        assert (run / name).stat().st_mode & 0o777 == 0o644, name
     if comm.rank == 0:
         for name in DRAPE_PICTURES:
             os.remove(run / name)
