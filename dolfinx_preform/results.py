@@ -477,7 +477,8 @@ def write_atomic(path: str | os.PathLike, write: Callable[[Any], object]) -> Non
 def save_figure(fig, path: str | os.PathLike, **savefig_options) -> Path:
     """A matplotlib figure as a PNG at ``path`` (its directory made if need be), whole or
     not at all (:func:`write_atomic`); ``savefig_options`` go to ``fig.savefig`` (dpi,
-    bbox_inches, ...). The figure stays open. Returns the path."""
+    bbox_inches, ...). Mode 0644 whatever the umask, like every result file. The figure
+    stays open. Returns the path."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(p, lambda fh: fig.savefig(fh, format="png", **savefig_options))

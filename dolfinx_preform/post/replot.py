@@ -170,4 +170,9 @@ def replot_drape(d: Path, target: Path) -> Pictures:
             "or was killed before its first checkpoint)"
         )
         notes.append(f"drape.png, shear_map.png, wrinkling_map.png not drawn: {why}")
+    elif target / "wrinkling_map.png" not in written:
+        why = "its last output level carries no wrinkling (a checkpoint older than it)"
+        notes.append(f"wrinkling_map.png not drawn: {why}")
+    # (shear_profile.png is not noted: a run whose crossings never touch the punch all
+    # round has none either, README)
     return Pictures(written, notes)

@@ -4,6 +4,8 @@ import os
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from dolfinx_preform.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
@@ -20,6 +22,7 @@ def test_replot_a_run_and_a_killed_one(shared_tmp, capsys, comm):
     assert main(["plot", str(run)]) == 0
     out = capsys.readouterr().out
     comm.barrier()
+    assert "note:" not in out  # every picture drawn
     for name in ("force.png", "center_angle.png", "deformed_final.png"):
         assert (run / name).read_bytes()[:4] == b"\x89PNG"
         if comm.rank == 0:
@@ -67,10 +70,24 @@ def test_replot_a_drape_run_and_a_killed_one(shared_tmp, capsys, comm):
     assert main(["plot", str(run)]) == 0
     out = capsys.readouterr().out
     comm.barrier()
+    assert "note:" not in out  # every picture drawn
     for name in DRAPE_PICTURES:  # the same data, the same pictures
         assert (run / name).read_bytes() == drawn[name], name
         if comm.rank == 0:
             assert f"wrote {run / name}" in out
+    if comm.rank == 0:  # levels without wrinkling (older checkpoints): no map, a note
+        with np.load(run / "levels.npz") as z:
+            arrays = {k: z[k] for k in z.files}
+        arrays["wrinkling"][:] = np.nan
+        np.savez_compressed(run / "levels.npz", **arrays)
+    comm.barrier()
+    flat = shared_tmp / "drape-flat"
+    assert main(["plot", str(run), "--out", str(flat)]) == 0
+    out = capsys.readouterr().out
+    comm.barrier()
+    assert not (flat / "wrinkling_map.png").exists() and (flat / "drape.png").is_file()
+    if comm.rank == 0:
+        assert "note: wrinkling_map.png not drawn: its last output level carries no" in out
     # no crossing touches the punch all round at 0.2 in (README): no profile picture
     assert not (run / "shear_profile.png").exists()
     if comm.rank == 0:  # killed: only history.csv, case.toml and the checkpoints are left
