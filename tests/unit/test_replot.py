@@ -63,6 +63,7 @@ def test_replot_a_drape_run_and_a_killed_one(shared_tmp, capsys, comm):
     # other results (levels.npz was 0600 before session 24: mkstemp's mode)
     for name in ("levels.npz", *DRAPE_PICTURES):
         assert (run / name).stat().st_mode & 0o777 == 0o644, name
+    comm.barrier()  # every rank has looked before rank 0 removes them
     if comm.rank == 0:
         for name in DRAPE_PICTURES:
             os.remove(run / name)
