@@ -30,6 +30,8 @@ def main() -> int:
     # one pytest temporary root per rank: the ranks would race cleaning a shared one
     base = os.path.join(tempfile.gettempdir(), f"pytest-mpi-rank{comm.rank}")
     rc = int(pytest.main([*sys.argv[1:], f"--basetemp={base}"]))
+    sys.stdout.flush()  # a rank's log whole before rank 0 prints it
+    sys.stderr.flush()
     codes = comm.gather(rc, root=0)
     logs = comm.gather(log, root=0)
     if comm.rank == 0:

@@ -19,6 +19,7 @@ def test_replot_a_run_and_a_killed_one(shared_tmp, capsys, comm):
                  *SMALL]) == 0  # fmt: skip
     comm.barrier()
     assert not (run / "force.png").exists()
+    comm.barrier()  # every rank has looked before rank 0 draws it
     assert main(["plot", str(run)]) == 0
     out = capsys.readouterr().out
     comm.barrier()
