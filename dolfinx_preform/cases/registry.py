@@ -43,7 +43,7 @@ class CaseEntry:
 
     ``runner``, ``replot`` and ``study_plot`` are ``"module:function"`` names:
     ``replot(run_dir, target_dir) -> [paths]`` re-draws a run's pictures (``preform
-    plot``; it may return :class:`~..post.replot.Pictures`, whose ``notes`` name the
+    plot``; it may return :class:`~..post.plots.Pictures`, whose ``notes`` name the
     pictures it could not draw), ``study_plot(members, study, path) -> path`` draws a
     study's comparison (members: id -> record with ``run_dir``, ``settings``,
     ``status``). None: the case has no such picture (a study then writes its table

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .plots import Pictures
+
 __all__ = [
     "drape_title",
     "draw_drape_pictures",
@@ -28,26 +30,38 @@ def drape_title(case, status: str) -> str:
 
 
 def draw_drape_pictures(
-    history: Mapping, frames: Sequence[Mapping], radius: float, out: Path, title: str
-) -> list[Path]:
+    history: Mapping,
+    frames: Sequence[Mapping],
+    radius: float,
+    out: Path,
+    title: str,
+    no_levels: str = "the run reached no output level",
+) -> Pictures:
     """A drape run's pictures into the directory ``out``: ``curves.png`` from the
     history (column -> array); from the output levels' ``frames``, ``drape.png`` and
     ``shear_map.png``, ``wrinkling_map.png`` (frames that carry the field) and
     ``shear_profile.png`` (frames that carry profiles; ``radius``: the punch's, in).
-    Returns the files written."""
+    Returns the files written, with a note for each level picture not drawn
+    (``no_levels``: why there are no frames, if so). ``shear_profile.png`` gets no note:
+    a run none of whose crossings touches the punch all round has none either."""
     from .shear_profile import plot_profiles
 
     out = Path(out)
-    written = [plot_drape_curves(history, out / "curves.png", title=title)]
-    if frames:
-        written.append(render_drape(frames, out / "drape.png", title=title))
-        written.append(plot_shear_map(frames[-1], out / "shear_map.png", title=title))
-        wr = frames[-1].get("wrinkling")  # frames restored from older checkpoints: none
-        if wr is not None and np.isfinite(np.asarray(wr, float)).any():
-            written.append(plot_wrinkling_map(frames[-1], out / "wrinkling_map.png", title))
-        profile = plot_profiles(frames, radius, out / "shear_profile.png", title)
-        if profile is not None:
-            written.append(profile)
+    written = Pictures([plot_drape_curves(history, out / "curves.png", title=title)])
+    if not frames:
+        written.notes.append(f"drape.png, shear_map.png, wrinkling_map.png not drawn: {no_levels}")
+        return written
+    written.append(render_drape(frames, out / "drape.png", title=title))
+    written.append(plot_shear_map(frames[-1], out / "shear_map.png", title=title))
+    wr = frames[-1].get("wrinkling")  # frames restored from older checkpoints: none
+    if wr is not None and np.isfinite(np.asarray(wr, float)).any():
+        written.append(plot_wrinkling_map(frames[-1], out / "wrinkling_map.png", title))
+    else:
+        why = "its last output level carries no wrinkling (a checkpoint older than it)"
+        written.notes.append(f"wrinkling_map.png not drawn: {why}")
+    profile = plot_profiles(frames, radius, out / "shear_profile.png", title)
+    if profile is not None:
+        written.append(profile)
     return written
 
 

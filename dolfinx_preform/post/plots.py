@@ -61,6 +61,15 @@ def _figure(figsize):
     return Figure(figsize=figsize, layout="constrained")
 
 
+class Pictures(list):
+    """The pictures a drawing function wrote (a list of Paths), and ``notes``: one line
+    for each picture it could not draw, saying why (``preform plot`` prints them)."""
+
+    def __init__(self, paths=(), notes=()):
+        super().__init__(paths)
+        self.notes = list(notes)
+
+
 def _save(fig, path) -> Path:
     from ..results import save_figure
 

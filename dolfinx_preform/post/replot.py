@@ -17,17 +17,9 @@ import os
 from pathlib import Path
 
 from ..exceptions import InputError
+from .plots import Pictures  # the re-plots' result
 
 __all__ = ["Pictures", "replot", "replot_bias_extension", "replot_drape"]
-
-
-class Pictures(list):
-    """The files a re-plot wrote (a list of Paths), and ``notes``: one line for each
-    picture of the run it could not draw, saying why (``preform plot`` prints them)."""
-
-    def __init__(self, paths=(), notes=()):
-        super().__init__(paths)
-        self.notes = list(notes)
 
 
 def replot(directory: str | os.PathLike, out: str | os.PathLike | None = None) -> Pictures:
@@ -162,17 +154,9 @@ def replot_drape(d: Path, target: Path) -> Pictures:
                 f["shear_profiles"] = profiles[f["penetration"]]
     target.mkdir(parents=True, exist_ok=True)
     title = drape_title(case, run.status)
-    written = draw_drape_pictures(h, frames, case.tools.punch_radius, target, title)
-    notes = []
-    if not frames:  # levels.npz is written only with a level in it
-        why = (
-            "no output level in levels.npz or a complete checkpoint (the run reached none, "
-            "or was killed before its first checkpoint)"
-        )
-        notes.append(f"drape.png, shear_map.png, wrinkling_map.png not drawn: {why}")
-    elif target / "wrinkling_map.png" not in written:
-        why = "its last output level carries no wrinkling (a checkpoint older than it)"
-        notes.append(f"wrinkling_map.png not drawn: {why}")
-    # (shear_profile.png is not noted: a run whose crossings never touch the punch all
-    # round has none either, README)
-    return Pictures(written, notes)
+    # levels.npz is written only with a level in it
+    no_levels = (
+        "no output level in levels.npz or a complete checkpoint (the run reached none, or "
+        "was killed before its first checkpoint)"
+    )
+    return draw_drape_pictures(h, frames, case.tools.punch_radius, target, title, no_levels)
