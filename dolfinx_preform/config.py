@@ -351,10 +351,6 @@ SIZE_KEYS = (
     "tools.holder_opening",
 )
 
-#: The drape's keys the punch travel's kinematic bound depends on
-#: (:func:`_check_travel`), besides those of :data:`SIZE_KEYS`.
-TRAVEL_KEYS = ("tools.holder_edge_radius", "loading.max_penetration")
-
 #: The keys of :data:`TOW_FIT_KEYS` and :data:`SIZE_KEYS` the sources of the case being
 #: validated changed, in order (:func:`load_case`); None for a model built directly. A
 #: context variable, not pydantic's validation context: the models' own ``__init__``
@@ -486,72 +482,6 @@ def _check_nesting(mesh: MeshConfig, tools: ToolsConfig, given: Sequence[str] | 
         both = [k for k in keys if k in sides and k != key]
         also = f"; {both[0]} = {_show(sides[both[0]])} in too" if key in sides and both else ""
         raise InputError(key, f"{_show(value)} in: must be {bound} ({why}{also})")
-
-
-def _check_travel(
-    mesh: MeshConfig, tools: ToolsConfig, loading: Any, given: Sequence[str] | None
-) -> None:
-    """A punch travel the holder can hold the blank through: the tows are inextensible,
-    so the ±45° tow through the pole, wrapped over the punch and the plates' rounded
-    edge, draws the blank's end of it in by the kinematic draw-in δ(d)
-    (:func:`~.post.theory.diagonal_tow_drawin`; the simulated corner follows it to
-    0.003 in, README, "The draw-in is kinematic"). Along the blank's diagonal the
-    blank overlaps the plates by (shorter side − holder_opening) / √2, so once δ reaches
-    that, at the travel d*, the tows through the pole have both ends drawn off the
-    plates, into the opening: the edge midpoints went in before (README, "The holder's
-    margin"), and the holder holds none of the blank. A ``loading.max_penetration`` at or
-    past d* is refused (d* = 3.566 in for the thesis' set-up, against its 2.5 in).
-
-    The error names the shorter side of the blank if the case's sources changed it last
-    (with the side the travel needs), else ``loading.max_penetration`` (its range (0, d*)
-    is never empty: δ → 0 as d → 0). Only ±45° blanks: other angles' tows through the
-    pole do not run into the opening's corners, where the formula takes the edge."""
-    if mesh.fiber_angle != 45.0:
-        return
-    from scipy.optimize import brentq
-
-    from .post.theory import diagonal_tow_drawin
-
-    r, a, rho, d = (
-        tools.punch_radius,
-        tools.holder_opening,
-        tools.holder_edge_radius,
-        loading.max_penetration,
-    )
-    sides = {"mesh.length": mesh.length, "mesh.width": mesh.width}
-    lo_side = min(sides.values())
-    overlap = (lo_side - a) / math.sqrt(2.0)
-
-    def drawin(x: float) -> float:
-        return diagonal_tow_drawin(x, r, a / 2, rho)
-
-    need = drawin(d)
-    if need < overlap:
-        return
-    d_star = brentq(lambda x: drawin(x) - overlap, 1e-12 * d, d, xtol=1e-12 * d, rtol=1e-12)
-    why = (
-        "the tows are inextensible: the ±45° tows through the pole, over the punch and the "
-        "plates' edge, would draw the blank's corners in by the whole "
-        f"{overlap:.4g} in the blank overlaps the plates along its diagonal, off the plates"
-    )
-    shortest = [k for k, v in sides.items() if v == lo_side]
-    last = next((k for k in reversed(given or ()) if k in (*sides, *TRAVEL_KEYS, *SIZE_KEYS)), None)
-    side_needed = a + math.sqrt(2.0) * need
-    if last in shortest and side_needed < tools.holder_size:
-        other = [k for k in shortest if k != last]
-        also = f"; {other[0]} = {_show(sides[other[0]])} in too" if other else ""
-        raise InputError(
-            last,
-            f"{_show(sides[last])} in: must be in (tools.holder_opening + √2 · draw-in = "
-            f"{_bound(side_needed, True)}, tools.holder_size = {_bound(tools.holder_size, False)}) "
-            f"in for loading.max_penetration = {_show(d)} in, whose kinematic draw-in is "
-            f"{need:.4g} in ({why}{also})",
-        )
-    raise InputError(
-        "loading.max_penetration",
-        f"{_show(d)} in: must be in (0, {_bound(d_star, False)}) in for this blank and these "
-        f"tools (from {d_star:.4g} in on, {why})",
-    )
 
 
 _MEDIUM_NAMES = ("E1", "E2", "E3", "nu1", "nu2", "nu3", "G", "capa", "thickness")
@@ -1306,7 +1236,6 @@ class DrapeCase(_Model):
                 object.__setattr__(self, "solver", self.solver.model_copy())
                 object.__setattr__(self.solver, "impose_symmetry", auto)
         _check_nesting(self.mesh, self.tools, _GIVEN.get())  # before the symmetry's hints
-        _check_travel(self.mesh, self.tools, self.loading, _GIVEN.get())
         if self.solver.impose_symmetry and self.solver.method == "explicit":
             raise InputError(
                 "solver.impose_symmetry",
@@ -1474,7 +1403,7 @@ def load_case(
     cls = _case_class(case)
     data: dict[str, Any] = {}
     files = [config] if isinstance(config, str | os.PathLike) else list(config or [])
-    track = _Changes(cls, TOW_FIT_KEYS + SIZE_KEYS + TRAVEL_KEYS)
+    track = _Changes(cls, TOW_FIT_KEYS + SIZE_KEYS)
     for path in files:
         content = read_toml(path)
         if "case" in content:

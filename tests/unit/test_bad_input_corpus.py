@@ -160,9 +160,6 @@ DRAPE_SET = [
     (["--set", "loading.max_step=0.01"], "loading.max_step"),  # < initial_step 0.02 in
     (["--set", "loading.output_levels=[3.0]"], "loading.output_levels[0]"),  # > 2.5 in
     (["--set", "loading.max_penetration=0"], "loading.max_penetration"),
-    # an impossible travel: the diagonal tows would draw the blank off the plates at 3.566 in
-    (["--set", "loading.max_penetration=4"], "loading.max_penetration"),
-    (["--set", "mesh.length=6.5"], "mesh.length"),  # 7.029 in needed for 2.5 in of travel
     (["--set", "tools.punch_radius=5"], "tools.punch_radius"),  # wider than the opening
     (["--set", "mesh.length=12"], "mesh.length"),  # longer than the 10 in plates
 ]

@@ -34,7 +34,6 @@ from dolfinx_preform.config import (
 )
 from dolfinx_preform.exceptions import InputError
 from dolfinx_preform.materials import TransitionMediumParameters
-from dolfinx_preform.post.theory import diagonal_tow_drawin
 
 NAME = "bias-extension"
 NAN, INF = float("nan"), float("inf")
@@ -922,54 +921,3 @@ def test_a_drape_size_just_inside_its_printed_range_is_accepted():
     top = float(ei.value.message.split("tools.holder_opening / 2 = ")[1].split(")")[0])
     case = load_case("drape", overrides=[f"tools.punch_radius={top * (1 - 1e-9)!r}"])
     assert case.tools.punch_radius < case.tools.holder_opening / 2
-
-
-def test_a_punch_travel_that_draws_the_blank_off_the_plates_is_refused():
-    # the thesis' set-up: an 8 in blank over a 6 in opening overlaps the plates by
-    # 2 / √2 = 1.414 in along its diagonal; the inextensible diagonal tows' kinematic
-    # draw-in (post.theory.diagonal_tow_drawin, 0.727 in at 2.5 in) reaches that at d*
-    overlap = 2.0 / math.sqrt(2.0)
-    with pytest.raises(InputError) as ei:
-        load_case("drape", overrides=["loading.max_penetration=100"])
-    assert_one_error(ei, "loading.max_penetration")
-    top = float(ei.value.message.split("must be in (0, ")[1].split(")")[0])
-    assert diagonal_tow_drawin(top) < overlap < diagonal_tow_drawin(top * (1 + 1e-3))
-    assert 3.5 < top < 3.6  # the thesis' 2.5 in is well inside
-    case = load_case("drape", overrides=[f"loading.max_penetration={top!r}"])
-    assert case.loading.max_penetration == top
-    with pytest.raises(InputError):
-        load_case("drape", overrides=[f"loading.max_penetration={top + 0.002!r}"])
-
-
-@pytest.mark.parametrize(
-    ("sets", "field", "says"),
-    [
-        # the shorter side changed last: named, with the side this travel needs
-        # (6 + √2 · 0.7274 = 7.029 in at 2.5 in)
-        (["mesh.cell=1/2", "mesh.width=7"], "mesh.width", "(tools.holder_opening + √2"),
-        (["mesh.cell=1/2", "mesh.length=7", "mesh.width=7"], "mesh.width", "mesh.length = 7"),
-        # a tool changed last: the travel is named, its range never empty
-        (["tools.holder_opening=7.9"], "loading.max_penetration", "must be in (0, 0.89"),
-        # a larger punch draws more in: 3.5 in is inside the 2 in punch's 3.566 in only
-        (
-            ["loading.max_penetration=3.5", "tools.punch_radius=2.9"],
-            "loading.max_penetration",
-            "must be in (0, 3.45",
-        ),
-    ],
-)
-def test_a_blank_too_small_for_its_punch_travel_names_the_key_changed_last(sets, field, says):
-    with pytest.raises(InputError) as ei:
-        load_case("drape", overrides=sets)
-    assert_one_error(ei, field)
-    assert says in ei.value.message, ei.value.message
-    assert "off the plates" in ei.value.message
-
-
-def test_the_side_a_punch_travel_needs_is_what_the_error_prints():
-    with pytest.raises(InputError) as ei:
-        load_case("drape", overrides=["mesh.cell=1/2", "mesh.width=7"])
-    low = float(ei.value.message.split("draw-in = ")[1].split(",")[0])
-    assert low == pytest.approx(6.0 + math.sqrt(2.0) * diagonal_tow_drawin(2.5), abs=1e-3)
-    case = load_case("drape", overrides=["mesh.cell=1/2", "mesh.width=7.5"])
-    assert case.mesh.width == 7.5
