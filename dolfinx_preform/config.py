@@ -1100,6 +1100,18 @@ class DrapeSolverConfig(SolverConfig):
         "longer update is scaled back, all of it, to no less than a twentieth (0: off)",
         ge=0,
     )
+    step_ceiling: float = _real(
+        0.0,
+        "after a failed attempt, the next steps' increments are held to at most this "
+        "factor times the increment that failed (the hold rising by step_ceiling_rise with "
+        "each converged step; a new failure sets a new one), so that the growth does not "
+        "take them straight back to the size that failed (0: off)",
+        ge=0,
+        le=1,
+    )
+    step_ceiling_rise: float = _real(
+        1.02, "factor the hold of step_ceiling rises by with each converged step", ge=1
+    )
     predictor: Literal["velocity", "none"] = Field(
         "velocity",
         description="initial guess of a load step after the first: 'velocity' moves every "

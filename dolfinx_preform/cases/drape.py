@@ -739,6 +739,8 @@ class Drape:
             cutback=case.solver.cutback,
             easy_iterations=case.solver.easy_iterations,
             milestones=list(ld.levels()),
+            ceiling=case.solver.step_ceiling,
+            ceiling_rise=case.solver.step_ceiling_rise,
         )
 
     def prime_linear_solver(self):
@@ -800,7 +802,7 @@ class Drape:
         status, reason = "completed", f"reached penetration {ld.max_penetration:g} in"
         if resume is not None:  # go on from a checkpoint
             resume.vector.copy(u_n)
-            ctl.load, ctl.step = resume.load, resume.increment
+            ctl.load, ctl.step, ctl.cap = resume.load, resume.increment, resume.step_cap
             step, total_its, attempts_total = resume.step, resume.newton_iterations, resume.attempts
             history = list(resume.history)
             work, diss, force_n = resume.punch_work, resume.dissipated_energy, resume.punch_force
@@ -884,6 +886,7 @@ class Drape:
                     step=step,
                     load=ctl.load,
                     increment=ctl.step,
+                    step_cap=ctl.cap,
                     newton_iterations=total_its,
                     attempts=attempts_total,
                     wall_time=row["wall_time"],

@@ -12,10 +12,11 @@ numbers, so any number of ranks can restart it):
 * with ``tools.friction_law = "stick_slip"`` and friction, the tools' elastic slips
   (:attr:`~..solver.nodal.PenaltyContact.e_n`, in), per node and tool
   (``contact.elastic_slip``);
-* in ``meta.json``: the step control (punch position, next increment), the step, Newton
-  iteration and attempt counters, the load-loop time, the running sums (punch work and
-  dissipated energy, lbf·in; the last punch force, lbf, for the trapezoidal work) and
-  every history row so far; on rank 0 the frames of the pictures (``frames.pkl``).
+* in ``meta.json``: the step control (punch position, next increment, the hold after a
+  failure of ``solver.step_ceiling``), the step, Newton iteration and attempt counters,
+  the load-loop time, the running sums (punch work and dissipated energy, lbf·in; the
+  last punch force, lbf, for the trapezoidal work) and every history row so far; on
+  rank 0 the frames of the pictures (``frames.pkl``).
 
 Nothing else carries over a step: the tows start each step from N(u) (MIP), the
 contact's step motion is measured from the step's start position (taken from ``u_n``), the
@@ -63,6 +64,7 @@ class DrapeLoopState:
     dissipated_energy: float  # lbf·in
     punch_force: float  # lbf, at the last converged step
     predictor_rest: int = 0  # accepted steps left without the velocity predictor
+    step_cap: float | None = None  # in, the step control's hold after a failure (None: none)
     history: list[dict] = field(default_factory=list)
     frames: list[dict] = field(default_factory=list)
     vector: object = None  # set by restore_drape(): the converged vector
@@ -115,6 +117,7 @@ class DrapeCheckpointer:
             "dissipated_energy": state.dissipated_energy,
             "punch_force": state.punch_force,
             "predictor_rest": state.predictor_rest,
+            "step_cap": state.step_cap,
             "history": state.history,
             "case": self.case_dict,
         }
@@ -129,6 +132,10 @@ class DrapeCheckpointer:
         )
         self.written.append(state.step)
         return True
+
+
+def _optional_float(value) -> float | None:
+    return None if value is None else float(value)
 
 
 def restore_drape(run, checkpoint: Path, meta: dict) -> DrapeLoopState:
@@ -176,6 +183,7 @@ def restore_drape(run, checkpoint: Path, meta: dict) -> DrapeLoopState:
         dissipated_energy=float(meta["dissipated_energy"]),
         punch_force=float(meta["punch_force"]),
         predictor_rest=int(meta.get("predictor_rest", 0)),  # older checkpoints: none
+        step_cap=_optional_float(meta.get("step_cap")),  # older checkpoints: no hold
         history=[dict(r) for r in meta["history"]],
         frames=read_pickle(checkpoint, "frames", run.comm, default=[]) or [],
         vector=u_n,

@@ -21,6 +21,12 @@ class StepControl:
         growth: factor after a step that converged in <= ``easy_iterations``.
         cutback: factor after a failed step.
         milestones: load levels to land on exactly (``end`` is always one).
+        ceiling: after a failed attempt, the increments of the steps that follow are held
+            to at most ``ceiling`` times the increment that failed (``cap``), so that the
+            growth does not take the next steps straight back to the size that failed;
+            0: off.
+        ceiling_rise: the factor ``cap`` rises by with each converged step (>= 1), so
+            that the hold wears off; a new failure sets a new cap.
     """
 
     end: float
@@ -32,6 +38,8 @@ class StepControl:
     easy_iterations: int = 5
     milestones: list[float] = field(default_factory=list)
     start: float = 0.0
+    ceiling: float = 0.0
+    ceiling_rise: float = 1.0
 
     def __post_init__(self):
         self.load = self.start
@@ -40,6 +48,8 @@ class StepControl:
             {m for m in self.milestones if self.start < m < self.end} | {self.end}
         )
         self._tol = 1e-12 * max(1.0, abs(self.end))
+        #: the largest increment allowed after the last failure (None: no hold)
+        self.cap: float | None = None
 
     @property
     def done(self) -> bool:
@@ -63,6 +73,9 @@ class StepControl:
             self.step = min(self.max_step, max(self.step, taken) * self.growth)
         else:
             self.step = min(self.max_step, max(self.step, taken))
+        if self.cap is not None:  # never below the step just taken
+            self.step = min(self.step, max(self.cap, taken))
+            self.cap *= self.ceiling_rise
 
     def reject(self, suggested: float | None = None) -> bool:
         """Record a failed attempt; return False when the step fell below ``min_step``.
@@ -71,6 +84,8 @@ class StepControl:
         caller knows better (e.g. a secant estimate of where a constraint is met) and it
         is smaller than that.
         """
+        if self.ceiling > 0:
+            self.cap = self.ceiling * self.step
         step = self.step * self.cutback
         if suggested is not None and 0.0 < suggested < step:
             step = suggested

@@ -163,6 +163,27 @@ def test_drape_restart_while_the_predictor_rests(shared_tmp, capsys, comm):
     assert summary["attempts"] == full.attempts
 
 
+def test_drape_restart_keeps_the_step_ceilings_hold(shared_tmp, capsys, comm):
+    """The hold of ``solver.step_ceiling`` after a failure is part of the checkpoint: with
+    it on, CLAMPED takes 39 steps in 41 attempts (17 in 23 without: measured), each
+    increment after the first failure held to the cap, which rises by 2 % a step. A run
+    stopped after step 21 and restarted from step 20 repeats the uninterrupted history;
+    restored without the cap, step 21 would grow by 1.5 instead of 1.02."""
+    sets = [*CLAMPED, "solver.step_ceiling=0.9"]
+    case = load_case("drape", overrides=sets)
+    full, full_dir = run_case(case, shared_tmp / "ceiling-full", comm)
+    assert full.status == "completed" and full.attempts > full.steps
+    stopped = shared_tmp / "ceiling-stopped"
+    with pytest.raises(Stop):
+        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == 21))
+    comm.barrier()
+    meta = json.loads((stopped / CHECKPOINT_DIR / "step-000020" / "meta.json").read_text())
+    assert meta["step_cap"] is not None and meta["increment"] <= meta["step_cap"]
+    summary = _restart_and_compare(stopped, sets, full_dir, capsys, comm)
+    assert summary["restarted_from_step"] == 20
+    assert summary["attempts"] == full.attempts
+
+
 def test_an_older_checkpoint_without_elastic_slips_is_refused(shared_tmp, capsys, comm):
     """With friction, ``tools.friction_law = "stick_slip"`` (the default) carries each
     node's elastic slip in the checkpoint. A checkpoint written before that law existed
