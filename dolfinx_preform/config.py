@@ -1102,15 +1102,19 @@ class DrapeSolverConfig(SolverConfig):
     )
     step_ceiling: float = _real(
         0.0,
-        "after a failed attempt, the next steps' increments are held to at most this "
-        "factor times the increment that failed (the hold rising by step_ceiling_rise with "
-        "each converged step; a new failure sets a new one), so that the growth does not "
-        "take them straight back to the size that failed (0: off)",
+        "after a failed attempt, the next steps grow to no more than this factor times "
+        "the increment that failed, so that the growth does not take them straight back "
+        "to the size that failed; the hold only stops growth (it never shrinks a step), "
+        "rises by step_ceiling_rise with each converged step, ends at loading.max_step, "
+        "and a new failure sets a new one (0: off)",
         ge=0,
         le=1,
     )
     step_ceiling_rise: float = _real(
-        1.02, "factor the hold of step_ceiling rises by with each converged step", ge=1
+        1.02,
+        "factor the hold of step_ceiling rises by with each converged step (1: it lasts "
+        "until the next failure)",
+        ge=1,
     )
     predictor: Literal["velocity", "none"] = Field(
         "velocity",

@@ -21,12 +21,16 @@ class StepControl:
         growth: factor after a step that converged in <= ``easy_iterations``.
         cutback: factor after a failed step.
         milestones: load levels to land on exactly (``end`` is always one).
-        ceiling: after a failed attempt, the increments of the steps that follow are held
-            to at most ``ceiling`` times the increment that failed (``cap``), so that the
-            growth does not take the next steps straight back to the size that failed;
-            0: off.
-        ceiling_rise: the factor ``cap`` rises by with each converged step (>= 1), so
-            that the hold wears off; a new failure sets a new cap.
+        ceiling: after a failed attempt, the growth of the steps that follow stops at
+            ``cap`` = ``ceiling`` times the increment at the failure (``step``: the
+            attempt's, unless a milestone shortened or stretched the attempt, as for
+            ``cutback``), so that it does not take them straight back to the size that
+            failed; the hold only stops growth, it never shrinks an increment (below
+            the retry's ``cutback`` times the failed one it has no effect until it has
+            risen past it); 0: off.
+        ceiling_rise: the factor ``cap`` rises by with each converged step (>= 1; 1: the
+            hold lasts until the next failure), so that it wears off: once it reaches
+            ``max_step`` it is dropped. A new failure sets a new cap.
     """
 
     end: float
@@ -39,7 +43,7 @@ class StepControl:
     milestones: list[float] = field(default_factory=list)
     start: float = 0.0
     ceiling: float = 0.0
-    ceiling_rise: float = 1.0
+    ceiling_rise: float = 1.02
 
     def __post_init__(self):
         self.load = self.start
@@ -67,15 +71,17 @@ class StepControl:
 
     def accept(self, target: float, iterations: int):
         """Record a converged step to ``target``; maybe grow the increment."""
-        taken = target - self.load
+        taken, before = target - self.load, self.step
         self.load = target
         if iterations <= self.easy_iterations:
             self.step = min(self.max_step, max(self.step, taken) * self.growth)
         else:
             self.step = min(self.max_step, max(self.step, taken))
-        if self.cap is not None:  # never below the step just taken
-            self.step = min(self.step, max(self.cap, taken))
+        if self.cap is not None:  # stops the growth only: never below the last increment
+            self.step = min(self.step, max(self.cap, taken, before))
             self.cap *= self.ceiling_rise
+            if self.cap >= self.max_step:
+                self.cap = None  # worn off
 
     def reject(self, suggested: float | None = None) -> bool:
         """Record a failed attempt; return False when the step fell below ``min_step``.

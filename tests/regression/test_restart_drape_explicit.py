@@ -165,10 +165,11 @@ def test_drape_restart_while_the_predictor_rests(shared_tmp, capsys, comm):
 
 def test_drape_restart_keeps_the_step_ceilings_hold(shared_tmp, capsys, comm):
     """The hold of ``solver.step_ceiling`` after a failure is part of the checkpoint: with
-    it on, CLAMPED takes 39 steps in 41 attempts (17 in 23 without: measured), each
-    increment after the first failure held to the cap, which rises by 2 % a step. A run
+    it on, CLAMPED takes 39 steps in 41 attempts (17 in 23 without: measured serially),
+    the growth after the first failure held to the cap, which rises by 2 % a step. A run
     stopped after step 21 and restarted from step 20 repeats the uninterrupted history;
-    restored without the cap, step 21 would grow by 1.5 instead of 1.02."""
+    restored without the cap, step 21 would grow by 1.5 instead of 1.02 (with the restore
+    of the cap removed, this test failed: tried)."""
     sets = [*CLAMPED, "solver.step_ceiling=0.9"]
     case = load_case("drape", overrides=sets)
     full, full_dir = run_case(case, shared_tmp / "ceiling-full", comm)
@@ -178,7 +179,7 @@ def test_drape_restart_keeps_the_step_ceilings_hold(shared_tmp, capsys, comm):
         run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == 21))
     comm.barrier()
     meta = json.loads((stopped / CHECKPOINT_DIR / "step-000020" / "meta.json").read_text())
-    assert meta["step_cap"] is not None and meta["increment"] <= meta["step_cap"]
+    assert meta["step_cap"] is not None
     summary = _restart_and_compare(stopped, sets, full_dir, capsys, comm)
     assert summary["restarted_from_step"] == 20
     assert summary["attempts"] == full.attempts

@@ -40,14 +40,15 @@ def test_without_a_ceiling_a_failure_leaves_no_hold():
 
 #: a run of the load loop: each item an attempt that converges in that many iterations,
 #: or fails (None)
-_ATTEMPTS = st.lists(st.one_of(st.none(), st.integers(1, 12)), min_size=1, max_size=40)
+_ATTEMPTS = st.lists(st.one_of(st.none(), st.integers(1, 12)), min_size=1, max_size=60)
+#: output levels the steps must land on (they shorten or stretch an attempt)
+_MILESTONES = st.lists(st.floats(0.001, 0.999), max_size=6)
 
 
-@given(_ATTEMPTS, st.floats(0.05, 1.0), st.floats(1.0, 1.5))
-def test_the_hold_never_lets_an_increment_past_it_nor_below_the_step_just_taken(
-    attempts, ceiling, rise
-):
-    ctl = _control(ceiling=ceiling, ceiling_rise=rise, easy_iterations=5)
+@given(_ATTEMPTS, _MILESTONES, st.floats(0.05, 1.0), st.floats(1.0, 1.5))
+def test_the_hold_only_stops_growth_and_wears_off(attempts, milestones, ceiling, rise):
+    """c below the cutback (0.5) included: the hold then never shrinks the retry."""
+    ctl = _control(ceiling=ceiling, ceiling_rise=rise, easy_iterations=5, milestones=milestones)
     for its in attempts:
         if ctl.done:
             break
@@ -58,13 +59,35 @@ def test_the_hold_never_lets_an_increment_past_it_nor_below_the_step_just_taken(
             assert ctl.cap == pytest.approx(ceiling * failed)
             continue
         target = ctl.next_target()
-        taken, cap = target - ctl.load, ctl.cap
+        taken, before, cap = target - ctl.load, ctl.step, ctl.cap
         ctl.accept(target, its)
-        assert ctl.step <= ctl.max_step
+        assert before * (1 - 1e-12) <= ctl.step <= ctl.max_step  # never shrunk
+        assert ctl.step >= ctl.min_step
         if cap is not None:
-            assert ctl.step <= max(cap, taken) * (1 + 1e-12)
-            assert ctl.cap == pytest.approx(cap * rise)
-        assert ctl.step >= min(taken, ctl.max_step) * (1 - 1e-12)
+            assert ctl.step <= max(cap, taken, before) * (1 + 1e-12)
+            if ctl.cap is None:
+                assert cap * rise >= ctl.max_step  # dropped once it reached max_step
+            else:
+                assert ctl.cap == pytest.approx(cap * rise) and ctl.cap < ctl.max_step
+
+
+@given(_MILESTONES, st.floats(0.05, 1.0), st.floats(1.0, 1.5), st.integers(0, 5))
+def test_a_run_with_a_hold_reaches_its_end(milestones, ceiling, rise, failures):
+    """However tight the hold (rise 1: it never wears off), attempts that converge carry
+    the load to the end, landing on every milestone."""
+    ctl = _control(ceiling=ceiling, ceiling_rise=rise, milestones=milestones)
+    for _ in range(failures):
+        assert ctl.reject()
+    landed = []
+    for _ in range(100_000):
+        if ctl.done:
+            break
+        target = ctl.next_target()
+        ctl.accept(target, iterations=3)
+        landed.append(target)
+    assert ctl.done
+    for m in ctl.milestones:
+        assert min(abs(x - m) for x in landed) <= 1e-12
 
 
 @given(st.lists(st.integers(1, 12), min_size=1, max_size=40), st.floats(0.05, 1.0))
