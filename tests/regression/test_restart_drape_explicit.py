@@ -146,42 +146,34 @@ CLAMPED = [
 ]
 
 
-def test_drape_restart_while_the_predictor_rests(shared_tmp, capsys, comm):
-    """The predictor's rest count is part of the checkpoint: a run stopped after step 9
-    and restarted from step 8 repeats the uninterrupted history (serially bit for bit)."""
-    case = load_case("drape", overrides=CLAMPED)
-    full, full_dir = run_case(case, shared_tmp / "clamped-full", comm)
-    assert full.status == "completed" and full.attempts > full.steps
-    stopped = shared_tmp / "clamped-stopped"
-    with pytest.raises(Stop):
-        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == 9))
-    comm.barrier()
-    meta = json.loads((stopped / CHECKPOINT_DIR / "step-000008" / "meta.json").read_text())
-    assert meta["predictor_rest"] > 0
-    summary = _restart_and_compare(stopped, CLAMPED, full_dir, capsys, comm)
-    assert summary["restarted_from_step"] == 8
-    assert summary["attempts"] == full.attempts
+@pytest.mark.parametrize(
+    ("extra", "stop", "kept"),
+    [([], 9, "predictor_rest"), (["solver.step_ceiling=0.9"], 21, "step_cap")],
+    ids=["predictor-rest", "step-ceiling"],
+)
+def test_drape_restart_keeps_the_step_state(extra, stop, kept, shared_tmp, capsys, comm):
+    """What the next steps depend on is part of the checkpoint: a run stopped after step
+    ``stop`` and restarted from the checkpoint before it repeats the uninterrupted history
+    (serially bit for bit).
 
-
-def test_drape_restart_keeps_the_step_ceilings_hold(shared_tmp, capsys, comm):
-    """The hold of ``solver.step_ceiling`` after a failure is part of the checkpoint: with
-    it on, CLAMPED takes 39 steps in 41 attempts (17 in 23 without: measured serially),
-    the growth after the first failure held to the cap, which rises by 2 % a step. A run
-    stopped after step 21 and restarted from step 20 repeats the uninterrupted history;
-    restored without the cap, step 21 would grow by 1.5 instead of 1.02 (with the restore
-    of the cap removed, this test failed: tried)."""
-    sets = [*CLAMPED, "solver.step_ceiling=0.9"]
+    * ``predictor_rest``: the accepted steps left without the velocity predictor.
+    * ``step_cap``: the hold of ``solver.step_ceiling`` after a failure. With it on,
+      CLAMPED takes 39 steps in 41 attempts (17 in 23 without: measured serially), the
+      growth after the first failure held to the cap, which rises by 2 % a step;
+      restored without the cap, step 21 would grow by 1.5 instead of 1.02 (with the
+      restore of the cap removed, this test failed: tried)."""
+    sets = [*CLAMPED, *extra]
     case = load_case("drape", overrides=sets)
-    full, full_dir = run_case(case, shared_tmp / "ceiling-full", comm)
+    full, full_dir = run_case(case, shared_tmp / f"{kept}-full", comm)
     assert full.status == "completed" and full.attempts > full.steps
-    stopped = shared_tmp / "ceiling-stopped"
+    stopped = shared_tmp / f"{kept}-stopped"
     with pytest.raises(Stop):
-        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == 21))
+        run_case(case, stopped, comm, on_step=stop_when(lambda r: r["step"] == stop))
     comm.barrier()
-    meta = json.loads((stopped / CHECKPOINT_DIR / "step-000020" / "meta.json").read_text())
-    assert meta["step_cap"] is not None
+    ckpt = stopped / CHECKPOINT_DIR / f"step-{stop - 1:06d}"
+    assert json.loads((ckpt / "meta.json").read_text())[kept]  # a rest > 0, a cap set
     summary = _restart_and_compare(stopped, sets, full_dir, capsys, comm)
-    assert summary["restarted_from_step"] == 20
+    assert summary["restarted_from_step"] == stop - 1
     assert summary["attempts"] == full.attempts
 
 
