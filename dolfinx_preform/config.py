@@ -1103,7 +1103,7 @@ class DrapeSolverConfig(SolverConfig):
     step_ceiling: float = _real(
         0.0,
         "after a failed attempt, the next steps grow to no more than this factor times "
-        "the increment that failed, so that the growth does not take them straight back "
+        "the increment at the failure, so that the growth does not take them straight back "
         "to the size that failed; the hold only stops growth (it never shrinks a step), "
         "rises by step_ceiling_rise with each converged step, ends at loading.max_step, "
         "and a new failure sets a new one (0: off)",

@@ -25,9 +25,9 @@ class StepControl:
             ``cap`` = ``ceiling`` times the increment at the failure (``step``: the
             attempt's, unless a milestone shortened or stretched the attempt, as for
             ``cutback``), so that it does not take them straight back to the size that
-            failed; the hold only stops growth, it never shrinks an increment (below
-            the retry's ``cutback`` times the failed one it has no effect until it has
-            risen past it); 0: off.
+            failed; the hold only stops growth, it never shrinks an increment (with
+            ``ceiling`` at or below ``cutback`` the steps stay at the retry's size, not
+            growing at all, until the hold has risen past it); 0: off.
         ceiling_rise: the factor ``cap`` rises by with each converged step (>= 1; 1: the
             hold lasts until the next failure), so that it wears off: once it reaches
             ``max_step`` it is dropped. A new failure sets a new cap.
